@@ -411,14 +411,15 @@ class Recorder:
             if n == 0 or self._stopped is not None:
                 return
             items = [self._buf.popleft() for _ in range(n)]
+            rows_before = self._rows
             try:
                 self._write_items(items)
             except _Stop as stop:
-                self._stop(str(stop), lost=0)
+                self._stop(str(stop), lost=n - (self._rows - rows_before))
             except OSError as exc:
-                self._stop(f"I/O error: {exc}", lost=0)
+                self._stop(f"I/O error: {exc}", lost=n - (self._rows - rows_before))
             except Exception as exc:  # a malformed record must not kill the writer thread silently
-                self._stop(f"internal error: {exc!r}", lost=0)
+                self._stop(f"internal error: {exc!r}", lost=n - (self._rows - rows_before))
 
     def _stop(self, reason: str, lost: int) -> None:
         self._stopped = reason
@@ -446,7 +447,8 @@ class Recorder:
         assert self._dtype is not None and self._fd is not None
         itemsize = self._dtype.itemsize
         room = (self._max_bytes - self._header_len) // itemsize - self._rows
-        cap_hit = len(chunk) > room
+        n_items = len(chunk)
+        cap_hit = n_items > room
         if cap_hit:
             chunk = chunk[: max(0, room)]
         if len(chunk):

@@ -1,0 +1,365 @@
+"""MoSe calibration: fit the rule table's IR windows from labelled recordings (the paper's Fig. 4 procedure).
+
+Rules:
+- The fitted structure is exactly the controller's (controller/settings.py): one window [min, max] per
+  low-pass filtered IR0, IR1, IR2 for each OM 2..5, tested in the order 2, 3, 4, 5, first match wins,
+  no match = OM 1 (crawl). Bounds are inclusive. The output TOML holds `[controller] omK_irS_{min,max}_mm`
+  keys, so it loads as ControllerSettings through the normal config loader.
+- "0 = nothing detected" is handled explicitly and the same way as the controller: a raw 0 becomes
+  `mose_none_mm` (the sensor's range) BEFORE the low-pass filter, so "sees nothing" is the top of the range
+  and a window reaching `mose_none_mm` means "this far or nothing".
+- Features come from the recording's own filtered MoSe trace columns when they exist ("mose.ir0" ...,
+  see `_FILTERED_PATTERNS`), otherwise the raw `sensor.irK_mm` columns are filtered here with the
+  controller's gain.
+- The fit is a deterministic threshold search in numpy (no sklearn): per OM (in priority order) the
+  class's bounding box, each side then pushed outward to the midpoint of the gap to the nearest sample of
+  another class that the box would newly capture, or to the range limit when nothing blocks it (maximum
+  margin, "don't care" where the data allow).
+- Held-out accuracy uses a seeded split of contiguous blocks of ticks (neighbouring ticks are nearly
+  identical, so a per-tick split would flatter the fit).
+- Pure functions; printing and files live in avisd/commands/calibrate.py, the figure in avisd/plot.py.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+from numpy.typing import NDArray
+
+from avisd.telemetry import load as load_recording
+from controller.settings import ControllerSettings
+
+OMS: tuple[int, ...] = (2, 3, 4, 5)  # rule rows in test order
+# Labelled conditions (paper Fig. 4(a)) and the OM each must select (neural.md section 4, Exp. 2).
+CONDITIONS: dict[str, int] = {
+    "normal": 1,
+    "obstacle": 5,
+    "plus45": 3,
+    "plus90": 2,
+    "plus135": 2,
+    "minus45": 4,
+}
+CONDITION_ALIASES: dict[str, str] = {
+    "flange": "obstacle",
+    "+45": "plus45",
+    "+90": "plus90",
+    "+135": "plus135",
+    "-45": "minus45",
+    "straight": "normal",
+}
+_FILTERED_PATTERNS = (
+    r"mose\.ir{i}",
+    r"mose\.ir{i}_mm",
+    r"mose\.ir{i}_lp_mm",
+    r"mose\.lp_ir{i}_mm",
+    r"mose\.ir{i}_lp",
+    r"mose\.lp{i}_mm",
+)
+
+Window = tuple[float, float]
+Box = tuple[Window, Window, Window]
+
+
+def canonical_condition(name: str) -> str:
+    n = name.strip().lower()
+    n = CONDITION_ALIASES.get(n, n)
+    if n not in CONDITIONS:
+        known = ", ".join([*CONDITIONS, *CONDITION_ALIASES])
+        raise ValueError(f"unknown condition {name!r}; known: {known}")
+    return n
+
+
+# ------------------------------------------------------------------------------------------ features
+
+
+def lowpass_ir(raw_mm: NDArray[np.float64], *, gain: float, none_mm: float) -> NDArray[np.float64]:
+    """The controller's MoSe filter over raw IR columns (n, k): 0 -> none_mm, then lp += gain*(x - lp)."""
+    x = np.where(np.isfinite(raw_mm) & (raw_mm > 0.0), raw_mm, none_mm).astype(np.float64)
+    x = np.minimum(x, none_mm)
+    out = np.empty_like(x)
+    lp = x[0].copy() if len(x) else np.zeros(x.shape[1:])
+    for t in range(len(x)):
+        lp += gain * (x[t] - lp)
+        out[t] = lp
+    return out
+
+
+def filtered_columns(names: Sequence[str]) -> list[str] | None:
+    """The recording's own filtered IR0..IR2 trace columns, if it has all three."""
+    found: list[str] = []
+    for i in range(3):
+        hit = next(
+            (n for n in names for p in _FILTERED_PATTERNS if re.fullmatch(p.format(i=i), n)), None
+        )
+        if hit is None:
+            return None
+        found.append(hit)
+    return found
+
+
+def features_from_array(
+    a: NDArray[Any], *, settings: ControllerSettings, skip_ticks: int = 30, source: str = "auto"
+) -> NDArray[np.float64]:
+    """(n, 3) filtered IR0..IR2 of a recording, after dropping the first `skip_ticks` (filter settling)."""
+    names = list(a.dtype.names or ())
+    cols = filtered_columns(names) if source in ("auto", "trace") else None
+    if cols is not None:
+        x = np.stack([np.asarray(a[c], dtype=np.float64) for c in cols], axis=1)
+        x = np.where(np.isfinite(x), x, np.nan)
+    elif source == "trace":
+        raise ValueError("recording has no filtered MoSe trace columns (mose.ir0..2)")
+    else:
+        raw = np.stack([np.asarray(a[f"sensor.ir{i}_mm"], dtype=np.float64) for i in range(3)], axis=1)
+        x = lowpass_ir(raw, gain=settings.mose_ir_lp_gain, none_mm=settings.mose_none_mm)
+    x = x[skip_ticks:]
+    return x[np.isfinite(x).all(axis=1)]
+
+
+@dataclass(frozen=True)
+class Samples:
+    x: NDArray[np.float64]  # (n, 3) filtered IR0..IR2 in mm, none_mm = nothing seen
+    condition: NDArray[np.str_]  # (n,)
+    block: NDArray[np.int64]  # (n,) id of the contiguous block of ticks a sample belongs to (for the split)
+
+    @property
+    def om(self) -> NDArray[np.int64]:
+        return np.array([CONDITIONS[c] for c in self.condition], dtype=np.int64)
+
+
+def samples_from_arrays(
+    labelled: Sequence[tuple[str, NDArray[np.float64]]], *, block_ticks: int = 30
+) -> Samples:
+    """Stack (condition, (n, 3) features) pieces; each piece is cut into blocks of `block_ticks`."""
+    xs, cs, bs = [], [], []
+    next_block = 0
+    for cond, x in labelled:
+        c = canonical_condition(cond)
+        n = len(x)
+        xs.append(np.asarray(x, dtype=np.float64).reshape(n, 3))
+        cs.append(np.full(n, c))
+        b = np.arange(n) // max(1, block_ticks)
+        bs.append(b + next_block)
+        next_block += int(b.max()) + 1 if n else 0
+    if not xs:
+        raise ValueError("no labelled samples")
+    return Samples(np.concatenate(xs), np.concatenate(cs), np.concatenate(bs).astype(np.int64))
+
+
+def recording_paths(spec: str) -> list[Path]:
+    """A file, or every .npy in a directory (sorted)."""
+    p = Path(spec)
+    if p.is_dir():
+        files = sorted(p.glob("*.npy"))
+        if not files:
+            raise ValueError(f"{p}: no .npy recordings in this directory")
+        return files
+    if not p.exists():
+        raise ValueError(f"{p}: no such recording")
+    return [p]
+
+
+def labelled_specs(args: Sequence[str]) -> list[tuple[str, Path]]:
+    """CLI inputs -> (condition, file): CONDITION=PATH (file or dir), or DIR holding <condition>/ dirs."""
+    out: list[tuple[str, Path]] = []
+    for arg in args:
+        if "=" in arg:
+            cond, _, spec = arg.partition("=")
+            c = canonical_condition(cond)
+            out += [(c, f) for f in recording_paths(spec)]
+            continue
+        root = Path(arg)
+        if not root.is_dir():
+            raise ValueError(f"{arg}: expected CONDITION=PATH or a directory of <condition>/ sub-directories")
+        subs = sorted(d for d in root.iterdir() if d.is_dir())
+        if not subs:
+            raise ValueError(f"{root}: no <condition>/ sub-directories")
+        for d in subs:
+            c = canonical_condition(d.name)
+            out += [(c, f) for f in recording_paths(str(d))]
+    return out
+
+
+def load_samples(
+    specs: Sequence[tuple[str, Path]],
+    *,
+    settings: ControllerSettings,
+    skip_ticks: int = 30,
+    block_ticks: int = 30,
+    source: str = "auto",
+) -> Samples:
+    pieces = []
+    for cond, path in specs:
+        a = load_recording(path)
+        pieces.append((cond, features_from_array(a, settings=settings, skip_ticks=skip_ticks, source=source)))
+    return samples_from_arrays(pieces, block_ticks=block_ticks)
+
+
+# ------------------------------------------------------------------------------------------ fit
+
+
+def classify(windows: Mapping[int, Box], x: NDArray[np.float64]) -> NDArray[np.int64]:
+    """OM per sample under the rule table: rows in the order 2, 3, 4, 5, first match wins, else 1."""
+    om = np.ones(len(x), dtype=np.int64)
+    free = np.ones(len(x), dtype=bool)
+    for k in OMS:
+        if k not in windows:
+            continue
+        hit = free & _inside(windows[k], x)
+        om[hit] = k
+        free &= ~hit
+    return om
+
+
+def _inside(box: Box, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+    ok = np.ones(len(x), dtype=bool)
+    for d, (lo, hi) in enumerate(box):
+        ok &= (x[:, d] >= lo) & (x[:, d] <= hi)
+    return ok
+
+
+def fit_windows(
+    x: NDArray[np.float64],
+    om: NDArray[np.int64],
+    *,
+    none_mm: float,
+    trim: float = 0.0,
+) -> dict[int, Box]:
+    """Windows per OM 2..5 (only for OMs present in `om`); see the module header for the method."""
+    windows: dict[int, Box] = {}
+    captured = np.zeros(len(x), dtype=bool)
+    for k in OMS:
+        cls = om == k
+        own = x[cls & ~captured]
+        if len(own) == 0:
+            continue
+        lo = np.quantile(own, trim, axis=0) if trim > 0 else own.min(axis=0)
+        hi = np.quantile(own, 1.0 - trim, axis=0) if trim > 0 else own.max(axis=0)
+        lo, hi = lo.astype(np.float64), hi.astype(np.float64)
+        others = x[~cls & ~captured]
+        for d in range(3):
+            rest = [e for e in range(3) if e != d]
+            inside_rest = np.ones(len(others), dtype=bool)
+            for e in rest:
+                inside_rest &= (others[:, e] >= lo[e]) & (others[:, e] <= hi[e])
+            cand = others[inside_rest, d]
+            below = cand[cand < lo[d]]
+            lo[d] = 0.5 * (below.max() + lo[d]) if below.size else 0.0
+            above = cand[cand > hi[d]]
+            hi[d] = 0.5 * (above.min() + hi[d]) if above.size else none_mm
+        w = [(float(np.clip(lo[d], 0.0, none_mm)), float(np.clip(hi[d], 0.0, none_mm))) for d in range(3)]
+        windows[k] = (w[0], w[1], w[2])
+        captured |= _inside(windows[k], x)
+    return windows
+
+
+def split_blocks(block: NDArray[np.int64], *, test_fraction: float, seed: int) -> NDArray[np.bool_]:
+    """Seeded held-out mask: whole blocks go to the test set with probability `test_fraction`."""
+    ids = np.unique(block)
+    rng = np.random.default_rng(seed)
+    n_test = max(1, round(test_fraction * len(ids))) if len(ids) > 1 else 0
+    test_ids = rng.choice(ids, size=n_test, replace=False) if n_test else np.array([], dtype=np.int64)
+    return np.isin(block, test_ids)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    windows: dict[int, Box]  # fitted rows (OMs with data)
+    settings: ControllerSettings  # the base settings with the fitted windows applied
+    train_accuracy: float
+    test_accuracy: float
+    n_train: int
+    n_test: int
+    conditions: tuple[str, ...]  # rows of `confusion`, in CONDITIONS order
+    confusion: NDArray[np.int64]  # (conditions, 5): held-out samples of each condition classified as OM 1..5
+    sources: tuple[str, ...] = ()
+
+
+def apply_windows(base: ControllerSettings, windows: Mapping[int, Box]) -> ControllerSettings:
+    kw: dict[str, float] = {}
+    for k, box in windows.items():
+        for s, (lo, hi) in enumerate(box):
+            kw[f"om{k}_ir{s}_min_mm"] = round(lo, 1)
+            kw[f"om{k}_ir{s}_max_mm"] = round(hi, 1)
+    out = replace(base, **kw)  # type: ignore[arg-type]
+    out.validate()
+    return out
+
+
+def calibrate(
+    samples: Samples,
+    *,
+    base: ControllerSettings | None = None,
+    test_fraction: float = 0.3,
+    seed: int = 0,
+    trim: float = 0.0,
+    sources: Sequence[str] = (),
+) -> Calibration:
+    base = base or ControllerSettings()
+    test = split_blocks(samples.block, test_fraction=test_fraction, seed=seed)
+    train = ~test
+    om = samples.om
+    windows = fit_windows(samples.x[train], om[train], none_mm=base.mose_none_mm, trim=trim)
+    settings = apply_windows(base, windows)
+    # Evaluate the rounded table, exactly as the daemon will use it.
+    table: dict[int, Box] = {k: (w[0], w[1], w[2]) for k, w in zip(OMS, settings.mose_windows(), strict=True)}
+    pred = classify(table, samples.x)
+    conds = tuple(c for c in CONDITIONS if c in set(samples.condition.tolist()))
+    confusion = np.zeros((len(conds), 5), dtype=np.int64)
+    for i, c in enumerate(conds):
+        sel = test & (samples.condition == c)
+        confusion[i] = np.bincount(pred[sel] - 1, minlength=5)[:5]
+
+    def acc(mask: NDArray[np.bool_]) -> float:
+        return float((pred[mask] == om[mask]).mean()) if mask.any() else float("nan")
+
+    return Calibration(
+        windows=windows,
+        settings=settings,
+        train_accuracy=acc(train),
+        test_accuracy=acc(test),
+        n_train=int(train.sum()),
+        n_test=int(test.sum()),
+        conditions=conds,
+        confusion=confusion,
+        sources=tuple(sources),
+    )
+
+
+# ------------------------------------------------------------------------------------------ output
+
+
+def calibration_toml(cal: Calibration, *, now_utc: dt.datetime | None = None) -> str:
+    """The calibration file: a [controller] table with every omK_irS_{min,max}_mm key (comments say how)."""
+    when = (now_utc or dt.datetime.now(dt.UTC)).strftime("%Y-%m-%dT%H:%M:%SZ")
+    s = cal.settings
+    keys = [f"om{k}_ir{i}_{b}_mm" for k in OMS for i in range(3) for b in ("min", "max")]
+    table = {key: getattr(s, key) for key in keys}
+    missing = [k for k in OMS if k not in cal.windows]
+    head = [
+        "# MoSe rule thresholds fitted by `avisd calibrate mose` at " + when,
+        f"# held-out accuracy {100 * cal.test_accuracy:.2f} % on {cal.n_test} samples "
+        f"(train {100 * cal.train_accuracy:.2f} % on {cal.n_train}); conditions: {', '.join(cal.conditions)}",
+        f"# filtered IR in mm; {s.mose_none_mm:g} = nothing detected (raw 0); "
+        "rows tested OM 2, 3, 4, 5, first match wins",
+    ]
+    if missing:
+        kept = ", ".join(map(str, missing))
+        head.append(f"# OM {kept}: no labelled data, kept the base configuration's values")
+    head += [f"# source: {src}" for src in cal.sources[:50]]
+    return "\n".join(head) + "\n\n" + tomli_w.dumps({"controller": table})
+
+
+def describe_window(lo: float, hi: float, none_mm: float) -> str:
+    if lo <= 0.0 and hi >= none_mm:
+        return "any"
+    if lo >= none_mm:
+        return "nothing"
+    tail = " or nothing" if hi >= none_mm else ""
+    return f"{lo:.0f}..{min(hi, none_mm):.0f}{tail}"

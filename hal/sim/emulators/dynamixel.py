@@ -412,9 +412,10 @@ class DynamixelEmulator:
                     if self._answers(s):
                         self._write(s, inst.params)
             return
-        s = self.servos.get(inst.dxl_id)
-        if s is None or not self._answers(s):
+        target = self.servos.get(inst.dxl_id)
+        if target is None or not self._answers(target):
             return
+        s = target
         if op == p2.PING:
             self._reply(master, s, 0, _le(s.model_number, 2) + bytes((FIRMWARE_VERSION,)), level=0)
         elif op == p2.READ:

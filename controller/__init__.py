@@ -7,5 +7,19 @@ Rules:
 """
 
 from controller.api import Command, Obs, Trace
+from controller.core import State, initial_state, step
+from controller.params import Params, WeightsError, load_params
+from controller.settings import ControllerSettings
 
-__all__ = ["Command", "Obs", "Trace"]
+__all__ = [
+    "Command",
+    "ControllerSettings",
+    "Obs",
+    "Params",
+    "State",
+    "Trace",
+    "WeightsError",
+    "initial_state",
+    "load_params",
+    "step",
+]

@@ -1,13 +1,187 @@
-"""Settings of the IAMNC controller ([controller] in config.toml). Placeholder: stream D replaces the content.
+"""The [controller] section: tunable IAMNC constants that are not weights (weights: controller/data/).
 
-Rules: same metadata convention as hal/settings.py; the generic loader in avisd/config.py enforces it.
+Rules:
+- Frozen dataclass; every field has a default and metadata {"doc","unit","min","max","choices"} that
+  the generic loader in `avisd/config.py` enforces and the reference config.toml is generated from.
+- Units are in the names; "ticks" are control ticks (the paper's 30 Hz loop).
+- `validate()` only does cross-field checks and raises ValueError("key: message").
+- The MoSe rule table is a fixed structure (one row per OM 2..5, one [min, max] window per filtered
+  IR0/IR1/IR2) whose thresholds are data here; a raw 0 ("nothing detected") enters the filter as
+  `mose_none_mm` (the sensor's range), so a window [mose_none_mm, mose_none_mm] means "must see
+  nothing" and [0, mose_none_mm] means "don't care". Rows are tested in the order OM 2, 3, 4, 5; the
+  first that matches wins.
+- Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+
+def _m(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
+    return {"doc": doc, "unit": unit, **limits}
+
+
+def _win(doc: str, default: float) -> Any:
+    return field(default=default, metadata=_m(doc, "mm", min=0.0, max=400.0))
 
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    """The IAMNC controller. No keys yet."""
+    """Constants of MoSe, LoCo (SPN, CPG, VRN, AN, IK, MN) and the TraCo input filters."""
+
+    # --- MoSe (paper III-A; neural.md 4 and 6.14)
+    mose_ir_lp_gain: float = field(
+        default=0.1, metadata=_m("low-pass gain of IR0..IR2: lp += gain*(raw - lp)", min=0.001, max=1.0)
+    )
+    mose_none_mm: float = field(
+        default=400.0,
+        metadata=_m("value a raw 0 ('nothing detected') takes before filtering", "mm", min=1.0, max=2000.0),
+    )
+    mose_persist_ticks: int = field(
+        default=15, metadata=_m("ticks a rule must hold before MoSe leaves OM 1", "ticks", min=1, max=600)
+    )
+    mose_refractory_ticks: int = field(
+        default=90,
+        metadata=_m(
+            "ticks after a SISN released MoSe during which it stays in OM 1", "ticks", min=0, max=3000
+        ),
+    )
+    # OM 2: SISN0, 90..135 deg (IR1 and IR2 cues)
+    om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 0.0)
+    om2_ir0_max_mm: float = _win("OM 2 rule: filtered IR0 upper bound", 400.0)
+    om2_ir1_min_mm: float = _win("OM 2 rule: filtered IR1 lower bound", 0.0)
+    om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 250.0)
+    om2_ir2_min_mm: float = _win("OM 2 rule: filtered IR2 lower bound", 0.0)
+    om2_ir2_max_mm: float = _win("OM 2 rule: filtered IR2 upper bound", 400.0)
+    # OM 3: SISN1, 0..90 deg (IR0 and IR2 cues)
+    om3_ir0_min_mm: float = _win("OM 3 rule: filtered IR0 lower bound", 150.0)
+    om3_ir0_max_mm: float = _win("OM 3 rule: filtered IR0 upper bound", 350.0)
+    om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 380.0)
+    om3_ir1_max_mm: float = _win("OM 3 rule: filtered IR1 upper bound", 400.0)
+    om3_ir2_min_mm: float = _win("OM 3 rule: filtered IR2 lower bound", 0.0)
+    om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 60.0)
+    # OM 4: SISN2, -90..0 deg (IR2 cue: the pipe falls away under the down sensor)
+    om4_ir0_min_mm: float = _win("OM 4 rule: filtered IR0 lower bound", 380.0)
+    om4_ir0_max_mm: float = _win("OM 4 rule: filtered IR0 upper bound", 400.0)
+    om4_ir1_min_mm: float = _win("OM 4 rule: filtered IR1 lower bound", 380.0)
+    om4_ir1_max_mm: float = _win("OM 4 rule: filtered IR1 upper bound", 400.0)
+    om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 90.0)
+    om4_ir2_max_mm: float = _win("OM 4 rule: filtered IR2 upper bound", 400.0)
+    # OM 5: SISN3, obstacle/flange (close IR0, nothing above)
+    om5_ir0_min_mm: float = _win("OM 5 rule: filtered IR0 lower bound", 0.0)
+    om5_ir0_max_mm: float = _win("OM 5 rule: filtered IR0 upper bound", 150.0)
+    om5_ir1_min_mm: float = _win("OM 5 rule: filtered IR1 lower bound", 380.0)
+    om5_ir1_max_mm: float = _win("OM 5 rule: filtered IR1 upper bound", 400.0)
+    om5_ir2_min_mm: float = _win("OM 5 rule: filtered IR2 lower bound", 0.0)
+    om5_ir2_max_mm: float = _win("OM 5 rule: filtered IR2 upper bound", 90.0)
+
+    # --- SPN (neural.md 6.2)
+    sp_crawl: float = field(
+        default=0.15, metadata=_m("speed command SP in OM 1 (paper: 0.15 ~ 1 cm/s)", min=0.0, max=0.3)
+    )
+    spn_speed_gain: float = field(
+        default=0.05,
+        metadata=_m(
+            "low-pass gain of the speed command (ramp, so OM switches do not jump)", min=0.001, max=1.0
+        ),
+    )
+    spn_roll_gain: float = field(default=0.2, metadata=_m("low-pass gain of IMU roll", min=0.001, max=1.0))
+    spn_roll_deadband_rad: float = field(
+        default=0.0175, metadata=_m("roll dead-band of the SPN roll neuron", "rad", min=0.0, max=0.2)
+    )
+
+    # --- CPG (SO(2), neural.md 2.1 and 6.1)
+    cpg_alpha: float = field(
+        default=1.01, metadata=_m("SO(2) gain alpha (1.01: near-sine, amplitude ~0.2)", min=1.001, max=1.2)
+    )
+    cpg_period_ticks: float = field(
+        default=150.0,
+        metadata=_m(
+            "CPG period; phi = 2*pi/period (150 ticks = 5 s at 30 Hz)", "ticks", min=20.0, max=2000.0
+        ),
+    )
+
+    # --- stride, magnets, lift (neural.md 6.4, 6.5, 6.6)
+    stride_gain_m: float = field(
+        default=0.19,
+        metadata=_m(
+            "feet distance change per unit VRN output (0.19 m: ~1 cm/s at SP 0.15)", "m", min=0.0, max=1.0
+        ),
+    )
+    em_overlap: float = field(
+        default=0.2,
+        metadata=_m("both feet hold while |normalised CPG o2| < this (switch windows)", min=0.02, max=0.9),
+    )
+    lift_m: float = field(
+        default=0.012, metadata=_m("peak lift of the free foot during its swing", "m", min=0.0, max=0.08)
+    )
+
+    # --- AN (roll adaptation through M3, neural.md 6.7)
+    an_leak: float = field(default=0.995, metadata=_m("leak of the AN integrator neuron", min=0.0, max=1.0))
+    an_gain: float = field(
+        default=0.03,
+        metadata=_m(
+            "AN integration gain per tick on filtered roll; sign calibrated in the sim", min=-1.0, max=1.0
+        ),
+    )
+    an_limit_rad: float = field(default=0.35, metadata=_m("AN output limit (M3)", "rad", min=0.0, max=1.0))
+
+    # --- IK geometry (matches hal/sim defaults; neural.md 5 and 6.15)
+    link1_m: float = field(default=0.18, metadata=_m("M1 axis to M2 axis", "m", min=0.05, max=0.5))
+    link2_m: float = field(default=0.18, metadata=_m("M2 axis to M4 axis", "m", min=0.05, max=0.5))
+    ankle_m: float = field(default=0.06, metadata=_m("sole to M1/M4 pitch axis", "m", min=0.0, max=0.2))
+    # Joint-frame angle at which each pitch link is geometrically straight (neural.md 6.6: with these the
+    # published home (-0.9, 1.54, -0.85) is a symmetric pose with both soles parallel).
+    m1_offset_rad: float = field(
+        default=-0.025,
+        metadata=_m("M1 angle at which link1 is along the hind sole", "rad", min=-1.0, max=1.0),
+    )
+    m2_offset_rad: float = field(
+        default=-0.21, metadata=_m("M2 angle at which link2 is along link1", "rad", min=-1.0, max=1.0)
+    )
+    m4_offset_rad: float = field(
+        default=0.025,
+        metadata=_m("M4 angle at which the front sole is along link2", "rad", min=-1.0, max=1.0),
+    )
+
+    # --- MN start-up blend
+    start_blend_ticks: int = field(
+        default=60,
+        metadata=_m("ticks to blend from the adopted pose into the LoCo posture", "ticks", min=1, max=3000),
+    )
+
+    # --- IPN input filters (neural.md 6.10)
+    ipn_deriv_gain: float = field(
+        default=0.3, metadata=_m("low-pass gain of IR3/IR4 before the sign(d/dt) inputs", min=0.01, max=1.0)
+    )
+    ipn_deriv_deadband_mm: float = field(
+        default=0.3, metadata=_m("|d ir/dt| per tick below this counts as sign 0", "mm", min=0.0, max=50.0)
+    )
+
+    def validate(self) -> None:
+        for om in (2, 3, 4, 5):
+            for s in (0, 1, 2):
+                lo = getattr(self, f"om{om}_ir{s}_min_mm")
+                hi = getattr(self, f"om{om}_ir{s}_max_mm")
+                if lo > hi:
+                    raise ValueError(
+                        f"om{om}_ir{s}_min_mm: must not exceed om{om}_ir{s}_max_mm ({hi}), got {lo}"
+                    )
+        if self.link1_m + self.link2_m <= 0.0:
+            raise ValueError("link2_m: links must have positive length")
+
+    def mose_windows(self) -> tuple[tuple[tuple[float, float], ...], ...]:
+        """The rule table as ((lo, hi) for IR0, IR1, IR2) per OM 2..5."""
+        return tuple(
+            tuple(
+                (getattr(self, f"om{om}_ir{s}_min_mm"), getattr(self, f"om{om}_ir{s}_max_mm"))
+                for s in (0, 1, 2)
+            )
+            for om in (2, 3, 4, 5)
+        )
+
+
+def field_names() -> tuple[str, ...]:
+    return tuple(f.name for f in fields(ControllerSettings))

@@ -1,0 +1,249 @@
+"""One IAMNC tick: MoSe -> LoCo and TraCo (IPN -> SISN -> AUN) -> MN selection, as a pure function.
+
+Rules:
+- `step(params, state, obs)` returns a new State, the Command and the Trace; it never writes into its
+  arguments (State holds fresh arrays every tick) and uses no clock, randomness, logging or I/O.
+- Update order inside a tick: MoSe (OM[t] from the filtered IR and the SISN reset states at t-1), LoCo
+  (SPN, CPG, VRN, IK, AN), IPN, SISN (enabled by OM[t]), AUN (AU0 reads the SISN states at t, the other
+  layers their predecessor at t-1, eq. 1), MN selection (LoCo when OM = 1, else the AU4 gates).
+- Magnets: the MN layer never commands both feet off and releases a foot only after the other foot was
+  commanded on in the previous tick (so every switch has at least one tick of double support).
+- Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controller.api import Command, Obs, Trace
+from controller.au import au_update
+from controller.loco import cpg_step, deadband, ik, magnets, swing_lift, vrn
+from controller.params import Params
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class State:
+    """Everything the controller remembers between ticks (never mutated; step returns a new one)."""
+
+    primed: bool  # False until the first obs seeded the IR filters
+    ir_lp: tuple[float, float, float]  # MoSe low-pass IR0..IR2 (mm, none -> mose_none_mm)
+    om: int
+    cand: int  # MoSe candidate OM (0 = none) and how many ticks it has held
+    count: int
+    refractory: int
+    speed: float  # SPN neurons
+    roll: float
+    o1: float  # CPG
+    o2: float
+    an: float  # AN neuron (M3)
+    blend: float  # start-up blend 0 -> 1
+    start_rad: FloatArray  # adopted pose at start-up
+    lp3: float  # IPN input filters of IR3/IR4 (mm)
+    lp4: float
+    sisn_s: FloatArray  # (57,) state neurons (flat, SISN0..3)
+    sisn_o: FloatArray  # (57,) output neurons
+    au: FloatArray  # (2, 60) AU+ / AU- of all five layers
+    mn: FloatArray  # (6,) motor neurons M0..M5 (rad), the last command
+    em: tuple[bool, bool]  # last magnet command (front, hind)
+
+    def active_states(self, params: Params) -> tuple[str, ...]:
+        """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
+        return tuple(params.sisn.state_names[i] for i in np.flatnonzero(self.sisn_s > 0.5))
+
+
+def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
+    """Adopt the robot as found: MN = present pose, every SISN idle, CPG on its cycle, both magnets on."""
+    q = np.clip(np.asarray(joint_rad, dtype=np.float64).reshape(6), params.joint_min, params.joint_max)
+    sp = params.sisn
+    s = np.zeros(sp.n_states)
+    s[list(sp.idle_idx)] = 1.0
+    none = params.settings.mose_none_mm
+    return State(
+        primed=False,
+        ir_lp=(none, none, none),
+        om=1,
+        cand=0,
+        count=0,
+        refractory=0,
+        speed=0.0,
+        roll=0.0,
+        o1=params.loco.cpg_amp,
+        o2=0.0,
+        an=0.0,
+        blend=0.0,
+        start_rad=q.copy(),
+        lp3=none,
+        lp4=none,
+        sisn_s=s,
+        sisn_o=np.zeros(sp.n_states),
+        au=np.zeros((2, params.aun.units.n)),
+        mn=q.copy(),
+        em=(True, True),
+    )
+
+
+def _sign_db(x: float, db: float) -> float:
+    return 1.0 if x > db else (-1.0 if x < -db else 0.0)
+
+
+def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]:
+    s = params.settings
+    sp = params.sisn
+    ap = params.aun
+    lp = params.loco
+    ir = obs.ir_mm.tolist()
+    none = s.mose_none_mm
+
+    # ---------------------------------------------------------------- MoSe
+    raw = [x if x > 0.0 else none for x in ir]
+    if state.primed:
+        g = s.mose_ir_lp_gain
+        p0, p1, p2 = state.ir_lp
+        l0, l1, l2 = p0 + g * (raw[0] - p0), p1 + g * (raw[1] - p1), p2 + g * (raw[2] - p2)
+        lp3 = state.lp3 + s.ipn_deriv_gain * (raw[3] - state.lp3)
+        lp4 = state.lp4 + s.ipn_deriv_gain * (raw[4] - state.lp4)
+    else:
+        l0, l1, l2 = raw[0], raw[1], raw[2]
+        lp3, lp4 = raw[3], raw[4]
+    om = state.om
+    cand, count, refractory = state.cand, state.count, state.refractory
+    if om == 1:
+        refractory = refractory - 1 if refractory > 0 else 0
+        new_cand = 0
+        for r, rule in enumerate(params.mose_rules):
+            (a0, b0), (a1, b1), (a2, b2) = rule
+            if a0 <= l0 <= b0 and a1 <= l1 <= b1 and a2 <= l2 <= b2:
+                new_cand = r + 2
+                break
+        count = (count + 1 if new_cand == cand else 1) if new_cand else 0
+        cand = new_cand
+        if cand and count >= s.mose_persist_ticks and refractory == 0:
+            om, cand, count = cand, 0, 0
+    else:
+        r0, r1 = sp.release_idx[sp.om.index(om)]
+        if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
+            om, refractory = 1, s.mose_refractory_ticks
+    entering = state.om == 1 and om != 1
+
+    # ---------------------------------------------------------------- LoCo
+    speed = state.speed + s.spn_speed_gain * ((s.sp_crawl if om == 1 else 0.0) - state.speed)
+    roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
+    o1, o2 = cpg_step(state.o1, state.o2, lp.cpg_w11, lp.cpg_w12)
+    x1, x2 = o1 / lp.cpg_amp, o2 / lp.cpg_amp
+    v = vrn(x1, speed)
+    dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, speed / s.sp_crawl if s.sp_crawl > 0 else 0.0)
+    m1, m2, m4 = ik(lp.d0_m + s.stride_gain_m * v, dz, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
+    an = s.an_leak * state.an - s.an_gain * deadband(roll, s.spn_roll_deadband_rad)
+    an = max(-s.an_limit_rad, min(s.an_limit_rad, an))
+    blend = min(1.0, state.blend + 1.0 / s.start_blend_ticks)
+    home = lp.home
+
+    # ---------------------------------------------------------------- IPN
+    st0, st1 = obs.steel.tolist()
+    db = s.ipn_deriv_deadband_mm
+    fb = np.array([*ir, 1.0 - st0, 1.0 - st1, _sign_db(lp3 - state.lp3, db), _sign_db(lp4 - state.lp4, db)])
+    ipn = params.ipn_scale * ((params.ipn_w @ fb + params.ipn_nu) > 0.0)
+
+    # ---------------------------------------------------------------- SISN
+    es = sp.enable_scale
+    src = np.concatenate(
+        (
+            state.sisn_o,
+            ipn,
+            [
+                es if om == sp.om[0] else 0.0,
+                es if om == sp.om[1] else 0.0,
+                es if om == sp.om[2] else 0.0,
+                es if om == sp.om[3] else 0.0,
+            ],
+        )
+    )
+    au_prev = state.au
+    busy = 1.0 if au_prev[:, ap.au2_motor].any() else 0.0
+    s_prev = state.sisn_s
+    a = sp.lam * src[sp.trig_idx] + sp.beta * s_prev[sp.prev_idx] + sp.gamma * s_prev - sp.zeta
+    if busy:
+        a = a - sp.kappa * sp.wait
+    s_new = ((a - sp.eta * (a[sp.next_idx] > 0.0)) > 0.0).astype(np.float64)
+    o_new = state.sisn_o + sp.alpha * (s_new - state.sisn_o)
+
+    # ---------------------------------------------------------------- AUN
+    if entering:  # AU3 integrators start from the last motor command (neural.md 6.8)
+        au_prev = au_prev.copy()
+        au_prev[0, ap.au3_motor] = state.mn
+        au_prev[0, ap.au3_em] = (1.0 if state.em[0] else 0.0, 1.0 if state.em[1] else 0.0)
+        au_prev[1, ap.au3_motor.start : ap.au3_em.stop] = 0.0
+    sel = om - 2 if om >= 2 else 4
+    z = np.concatenate((s_new, au_prev.ravel()))
+    ai_en = params.aun_w_in[sel] @ z
+    n_units = ap.units.n
+    bias = ap.en_inhibit * (np.minimum(ai_en[n_units:] + params.aun_en_base, 1.0) - 1.0)
+    gain = params.aun_gain_base.copy()
+    gain[ap.au3_motor] = params.aun_w_rs[sel] @ au_prev[0, :18]
+    mn_prev = state.mn.tolist()
+    fbv = np.array([0.0, raw[3], raw[4], raw[5], raw[6], *mn_prev, 0.0 if om == 1 else 1.0])
+    au_new = au_update(
+        ap.units, au_prev, fbv[ap.fb0_idx], ai_en[:n_units], fbv[ap.fb1_idx], ai_gain=gain, bias=bias
+    )
+
+    # ---------------------------------------------------------------- MN
+    if om == 1:
+        b = blend
+        st = state.start_rad.tolist()
+        loco_q = (home[0], m1, m2, an, m4, home[5])
+        q = np.array([(1.0 - b) * st[i] + b * loco_q[i] for i in range(6)])
+        f_req, h_req = magnets(x2, s.em_overlap)
+    else:
+        g4 = au_new[:, ap.au4]
+        q = g4[0, :6] - g4[1, :6]
+        f_req, h_req = bool(g4[0, 6] > 0.5), bool(g4[0, 7] > 0.5)
+    q = np.minimum(np.maximum(q, params.joint_min), params.joint_max)
+    f0, h0 = state.em
+    if not f_req and not h_req:
+        f_req, h_req = f0, h0
+    em = (f_req or not h0, h_req or not f0)
+
+    # ---------------------------------------------------------------- Trace
+    stidx = [-1.0, -1.0, -1.0, -1.0]
+    for i in np.flatnonzero(s_new).tolist():
+        stidx[sp.owner[i]] = params.sisn_local_n[i]
+    values = np.concatenate(
+        (
+            [l0, l1, l2, float(om), speed, roll, o1, o2, v, an],
+            ipn,
+            s_new,
+            o_new,
+            stidx,
+            au_new.ravel(),
+            q,
+            [1.0 if em[0] else 0.0, 1.0 if em[1] else 0.0],
+        )
+    )
+    new = State(
+        primed=True,
+        ir_lp=(l0, l1, l2),
+        om=om,
+        cand=cand,
+        count=count,
+        refractory=refractory,
+        speed=speed,
+        roll=roll,
+        o1=o1,
+        o2=o2,
+        an=an,
+        blend=blend,
+        start_rad=state.start_rad,
+        lp3=lp3,
+        lp4=lp4,
+        sisn_s=s_new,
+        sisn_o=o_new,
+        au=au_new,
+        mn=q,
+        em=em,
+    )
+    return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)

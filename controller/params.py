@@ -1,0 +1,591 @@
+"""Load and validate the IAMNC weights (controller/data/*.toml) into immutable, precomputed arrays.
+
+Rules:
+- The only I/O of the controller: the shipped data files, read through importlib.resources (or an explicit
+  directory, for tests). Every problem raises WeightsError("FILE: key.path: message") naming the entry.
+- Unknown keys are errors (a typo never silently drops a connection).
+- Everything `step` needs per tick (index arrays, stacked weight matrices, trace names) is built here once.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controller.au import ACTIVATIONS, MODE_KEYS, AUMode, AUParams, stack_modes
+from controller.loco import cpg_amplitude, cpg_weights, fk, ik
+from controller.settings import ControllerSettings
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+JOINTS: tuple[str, ...] = ("M0", "M1", "M2", "M3", "M4", "M5")
+MOTOR_JOINTS: tuple[str, ...] = ("M0", "M1", "M2", "M4", "M5")  # TraCo never targets M3
+EM_UNITS: tuple[str, ...] = ("em_front", "em_hind")
+AU2_UNITS: tuple[str, ...] = JOINTS + EM_UNITS
+IPN_INPUTS: tuple[str, ...] = (
+    "ir0",
+    "ir1",
+    "ir2",
+    "ir3",
+    "ir4",
+    "ir5",
+    "ir6",
+    "ind0",
+    "ind1",
+    "dir3",
+    "dir4",
+)
+N_IPN = 6
+SISN_NEURONS: tuple[int, ...] = (30, 28, 32, 24)  # paper III-C2
+AU_LAYER_SIZES: tuple[int, ...] = (18, 18, 8, 8, 8)  # paper III-C3
+# Feedback slots the AU inputs fb0/fb1 index (built per tick in core.py in this order).
+FB_SLOTS: tuple[str, ...] = ("zero", "ir3", "ir4", "ir5", "ir6", *(f"mn.{j}" for j in JOINTS), "enable")
+N_SISN_SEL = 5  # W_D / W_E^rs variants: one per SISN, plus index 4 when no SISN runs
+
+
+class WeightsError(ValueError):
+    """A problem in a weight file; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class SISNParams:
+    n_states: int  # 57 state neurons in all (and as many output neurons)
+    offsets: tuple[int, ...]  # first state of SISN k in the flat state vector
+    counts: tuple[int, ...]  # states per SISN
+    om: tuple[int, ...]  # OM that enables SISN k
+    trig_idx: IntArray  # index into src = [outputs (57), ipn (6), enable (4)]
+    lam: FloatArray
+    wait: FloatArray  # 1.0 where the motion-wait inhibition applies
+    alpha: FloatArray
+    prev_idx: IntArray
+    next_idx: IntArray
+    idle_idx: tuple[int, ...]  # flat index of each SISN's idle (last) state
+    release_idx: tuple[tuple[int, int], ...]  # flat indices of each SISN's last two states (OM reset)
+    owner: IntArray  # SISN of each flat state
+    beta: float
+    eta: float
+    gamma: float
+    zeta: float
+    kappa: float
+    enable_scale: float
+    state_names: tuple[str, ...]  # "sisn0.s12: lower the front foot, align by IR contact search"
+    actions: tuple[tuple[int, ...], ...]  # AU0 units driven by each flat state (W_B rows)
+
+
+@dataclass(frozen=True)
+class AUNParams:
+    units: AUParams  # all 60 units, layers concatenated (18, 18, 8, 8, 8)
+    layer_start: tuple[int, ...]
+    action_names: tuple[str, ...]
+    fb0_idx: IntArray  # into FB_SLOTS
+    fb1_idx: IntArray
+    w_in: FloatArray  # (N_SISN_SEL, 120, 57 + 120): rows 0..59 = ai of every unit, 60..119 = AU2 enable
+    w_rs: FloatArray  # (N_SISN_SEL, 6, 18): W_E^rs, rad/tick per AU0 action and joint
+    en_inhibit: float
+    au2_motor: slice  # flat unit indices of AU2 M0..M5
+    au3_motor: slice
+    au3_em: slice
+    au4: slice
+    modes: dict[str, AUMode]
+
+
+@dataclass(frozen=True)
+class LoCoParams:
+    cpg_w11: float
+    cpg_w12: float
+    cpg_amp: float
+    d0_m: float  # feet distance at the home posture (LoCo neutral)
+    offsets: tuple[float, float, float]
+    home: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Params:
+    settings: ControllerSettings
+    joint_home: FloatArray
+    joint_min: FloatArray
+    joint_max: FloatArray
+    ipn_w: FloatArray  # (6, 11) W_fb^ipn
+    ipn_nu: FloatArray  # (6,)
+    ipn_scale: float
+    ipn_docs: tuple[str, ...]
+    sisn: SISNParams
+    aun: AUNParams
+    loco: LoCoParams
+    mose_rules: tuple[tuple[tuple[float, float], ...], ...]  # ((lo, hi) x IR0..IR2) per OM 2..5
+    sisn_local_n: tuple[float, ...]  # the paper's neuron index (2i) of each flat state
+    aun_w_in: FloatArray  # = aun.w_in (flat access for the tick)
+    aun_w_rs: FloatArray
+    aun_en_base: FloatArray  # (60,) 1 where a unit needs no enable (all but AU2 M0..M5)
+    aun_gain_base: FloatArray  # (60,) ones; AU3 M0..M5 entries are replaced by rs each tick
+    trace_names: tuple[str, ...]
+    n_trace: int
+
+
+# ----------------------------------------------------------------------------------------------- helpers
+
+
+class _File:
+    def __init__(self, name: str, data: dict[str, Any]) -> None:
+        self.name = name
+        self.data = data
+
+    def err(self, key: str, msg: str) -> WeightsError:
+        return WeightsError(f"{self.name}: {key}: {msg}")
+
+    def table(self, tbl: Any, key: str) -> dict[str, Any]:
+        if not isinstance(tbl, dict):
+            raise self.err(key, f"must be a table, got {type(tbl).__name__}")
+        return tbl
+
+    def get(self, tbl: dict[str, Any], key: str, path: str) -> Any:
+        if key not in tbl:
+            raise self.err(f"{path}.{key}" if path else key, "missing")
+        return tbl[key]
+
+    def num(self, v: Any, key: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
+            raise self.err(key, f"must be a finite number, got {v!r}")
+        if not lo <= float(v) <= hi:
+            raise self.err(key, f"must be within [{lo}, {hi}], got {v}")
+        return float(v)
+
+    def no_extra(self, tbl: dict[str, Any], allowed: tuple[str, ...] | set[str], path: str) -> None:
+        for k in tbl:
+            if k not in allowed:
+                raise self.err(
+                    f"{path}.{k}" if path else k, f"unknown key (expected one of {sorted(allowed)})"
+                )
+
+
+def _read(name: str, data_dir: Path | None) -> _File:
+    try:
+        if data_dir is None:
+            text = resources.files("controller").joinpath("data", name).read_text(encoding="utf-8")
+        else:
+            text = (data_dir / name).read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise WeightsError(f"{name}: file missing") from exc
+    try:
+        return _File(name, tomllib.loads(text))
+    except tomllib.TOMLDecodeError as exc:
+        raise WeightsError(f"{name}: {exc}") from exc
+
+
+# ----------------------------------------------------------------------------------------------- sections
+
+
+def _joints(f: _File) -> tuple[FloatArray, FloatArray, FloatArray]:
+    f.no_extra(f.data, JOINTS, "")
+    home, lo, hi = [], [], []
+    for j in JOINTS:
+        t = f.table(f.get(f.data, j, ""), j)
+        f.no_extra(t, ("home", "min", "max"), j)
+        h = f.num(f.get(t, "home", j), f"{j}.home", -math.pi, math.pi)
+        a = f.num(f.get(t, "min", j), f"{j}.min", -math.pi, math.pi)
+        b = f.num(f.get(t, "max", j), f"{j}.max", -math.pi, math.pi)
+        if not a < b:
+            raise f.err(f"{j}.min", f"must be below max ({b}), got {a}")
+        if not a <= h <= b:
+            raise f.err(f"{j}.home", f"must be within [{a}, {b}], got {h}")
+        home.append(h)
+        lo.append(a)
+        hi.append(b)
+    return np.array(home), np.array(lo), np.array(hi)
+
+
+def _ipn(f: _File) -> tuple[FloatArray, FloatArray, float, tuple[str, ...]]:
+    names = tuple(f"ipn{j}" for j in range(N_IPN))
+    f.no_extra(f.data, ("output_scale", *names), "")
+    scale = f.num(f.get(f.data, "output_scale", ""), "output_scale", 0.0, 100.0)
+    w = np.zeros((N_IPN, len(IPN_INPUTS)))
+    nu = np.zeros(N_IPN)
+    docs = []
+    for j, n in enumerate(names):
+        t = f.table(f.get(f.data, n, ""), n)
+        f.no_extra(t, ("doc", "weights", "nu"), n)
+        docs.append(str(t.get("doc", "")))
+        nu[j] = f.num(f.get(t, "nu", n), f"{n}.nu")
+        ws = f.table(f.get(t, "weights", n), f"{n}.weights")
+        for k, v in ws.items():
+            if k not in IPN_INPUTS:
+                raise f.err(f"{n}.weights.{k}", f"unknown input (expected one of {list(IPN_INPUTS)})")
+            w[j, IPN_INPUTS.index(k)] = f.num(v, f"{n}.weights.{k}", -1000.0, 1000.0)
+    return w, nu, scale, tuple(docs)
+
+
+def _modes(f: _File) -> dict[str, AUMode]:
+    modes_t = f.table(f.get(f.data, "modes", ""), "modes")
+    out = {}
+    for name, t in modes_t.items():
+        path = f"modes.{name}"
+        t = f.table(t, path)
+        f.no_extra(t, ("f", *MODE_KEYS), path)
+        fn = f.get(t, "f", path)
+        if fn not in ACTIVATIONS:
+            raise f.err(f"{path}.f", f"must be one of {list(ACTIVATIONS)}, got {fn!r}")
+        vals = {k: f.num(f.get(t, k, path), f"{path}.{k}") for k in MODE_KEYS}
+        out[name] = AUMode(f=fn, **vals)
+    for need in ("forward", "exteroceptive_reflex", "proprioceptive_reflex", "integration", "latch", "gate"):
+        if need not in out:
+            raise f.err(f"modes.{need}", "missing")
+    return out
+
+
+def _per_sisn(f: _File, v: Any, key: str, lo: float, hi: float) -> list[float]:
+    if isinstance(v, list):
+        if len(v) != 4:
+            raise f.err(key, f"a per-SISN list needs 4 values [SISN0..SISN3], got {len(v)}")
+        return [f.num(x, f"{key}[{i}]", lo, hi) for i, x in enumerate(v)]
+    x = f.num(v, key, lo, hi)
+    return [x, x, x, x]
+
+
+def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
+    names = tuple(f"sisn{k}" for k in range(4))
+    f.no_extra(f.data, ("constants", *names), "")
+    c = f.table(f.get(f.data, "constants", ""), "constants")
+    ckeys = (
+        "beta",
+        "eta",
+        "gamma",
+        "zeta",
+        "lambda_internal",
+        "lambda_external",
+        "alpha",
+        "kappa",
+        "enable_scale",
+    )
+    f.no_extra(c, ckeys, "constants")
+    cv = {k: f.num(f.get(c, k, "constants"), f"constants.{k}", 0.0, 1000.0) for k in ckeys}
+    if not 0.0 < cv["alpha"] <= 1.0:
+        raise f.err("constants.alpha", f"must be within (0, 1], got {cv['alpha']}")
+    n_states = sum(n // 2 for n in SISN_NEURONS)
+    trig, lam, wait, alpha, prev, nxt, owner = [], [], [], [], [], [], []
+    offsets, counts, oms, idle, release, snames, acts = [], [], [], [], [], [], []
+    base = 0
+    for k, n in enumerate(names):
+        t = f.table(f.get(f.data, n, ""), n)
+        om = int(f.num(f.get(t, "om", n), f"{n}.om", 2, 5))
+        neurons = int(f.num(f.get(t, "neurons", n), f"{n}.neurons"))
+        if neurons != SISN_NEURONS[k]:
+            raise f.err(f"{n}.neurons", f"the paper's SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
+        m = neurons // 2
+        allowed = {"om", "doc", "neurons", *(f"s{2 * i}" for i in range(m))}
+        f.no_extra(t, allowed, n)
+        if om in oms:
+            raise f.err(f"{n}.om", f"OM {om} already enables another SISN")
+        offsets.append(base)
+        counts.append(m)
+        oms.append(om)
+        for i in range(m):
+            key = f"s{2 * i}"
+            path = f"{n}.{key}"
+            s = f.table(f.get(t, key, n), path)
+            f.no_extra(s, ("does", "trigger", "actions", "alpha", "wait_for_motion"), path)
+            does = str(f.get(s, "does", path))
+            tr = f.get(s, "trigger", path)
+            base + i
+            if tr == "internal":
+                trig.append(base + (i - 1) % m)  # the previous state's output neuron
+                lam.append(cv["lambda_internal"])
+                default_wait = True
+            elif tr == "enable":
+                if i != 0:
+                    raise f.err(f"{path}.trigger", "only s0 is enabled by MoSe")
+                trig.append(n_states + N_IPN + k)
+                lam.append(cv["lambda_external"])
+                default_wait = False
+            elif isinstance(tr, str) and tr.startswith("ipn") and tr[3:].isdigit() and int(tr[3:]) < N_IPN:
+                trig.append(n_states + int(tr[3:]))
+                lam.append(cv["lambda_external"])
+                default_wait = False
+            else:
+                raise f.err(f"{path}.trigger", f"must be 'internal', 'enable' or 'ipn0'..'ipn5', got {tr!r}")
+            if i == 0 and tr != "enable":
+                raise f.err(f"{path}.trigger", "s0 must be triggered by 'enable'")
+            w = s.get("wait_for_motion", default_wait)
+            if not isinstance(w, bool):
+                raise f.err(f"{path}.wait_for_motion", f"must be true or false, got {w!r}")
+            wait.append(1.0 if w else 0.0)
+            alpha.append(f.num(s.get("alpha", cv["alpha"]), f"{path}.alpha", 1e-4, 1.0))
+            al = f.get(s, "actions", path)
+            if not isinstance(al, list):
+                raise f.err(f"{path}.actions", "must be a list of AU0 action names")
+            idx = []
+            for a in al:
+                if a not in actions:
+                    raise f.err(f"{path}.actions", f"unknown action {a!r} (aun.toml [au0] units)")
+                idx.append(actions.index(a))
+            if i >= m - 2 and idx:
+                raise f.err(f"{path}.actions", "the reset and idle states (last two) must have no actions")
+            acts.append(tuple(idx))
+            prev.append(base + (i - 1) % m)
+            nxt.append(base + (i + 1) % m)
+            owner.append(k)
+            snames.append(f"{n}.{key}: {does}")
+        idle.append(base + m - 1)
+        release.append((base + m - 2, base + m - 1))
+        base += m
+    return SISNParams(
+        n_states=n_states,
+        offsets=tuple(offsets),
+        counts=tuple(counts),
+        om=tuple(oms),
+        trig_idx=np.array(trig, dtype=np.intp),
+        lam=np.array(lam),
+        wait=np.array(wait),
+        alpha=np.array(alpha),
+        prev_idx=np.array(prev, dtype=np.intp),
+        next_idx=np.array(nxt, dtype=np.intp),
+        idle_idx=tuple(idle),
+        release_idx=tuple(release),
+        owner=np.array(owner, dtype=np.intp),
+        beta=cv["beta"],
+        eta=cv["eta"],
+        gamma=cv["gamma"],
+        zeta=cv["zeta"],
+        kappa=cv["kappa"],
+        enable_scale=cv["enable_scale"],
+        state_names=tuple(snames),
+        actions=tuple(acts),
+    )
+
+
+def _aun_actions(f: _File) -> tuple[str, ...]:
+    au0 = f.table(f.get(f.data, "au0", ""), "au0")
+    units = f.get(au0, "units", "au0")
+    if not isinstance(units, list) or len(units) != AU_LAYER_SIZES[0] or len(set(units)) != len(units):
+        raise f.err("au0.units", f"must be {AU_LAYER_SIZES[0]} distinct action names")
+    return tuple(str(u) for u in units)
+
+
+def _aun(
+    f: _File, actions: tuple[str, ...], sisn: SISNParams, jmin: FloatArray, jmax: FloatArray
+) -> AUNParams:
+    f.no_extra(f.data, ("en_inhibit", "modes", "au0", "au1", "au2", "au3", "au4", "W_D", "W_E_rs"), "")
+    modes = _modes(f)
+    en_inhibit = f.num(f.get(f.data, "en_inhibit", ""), "en_inhibit", 0.0, 1e6)
+
+    def mode(path: str, key: str) -> AUMode:
+        t = f.table(f.get(f.data, path, ""), path)
+        name = f.get(t, key, path)
+        if name not in modes:
+            raise f.err(f"{path}.{key}", f"unknown mode {name!r} (expected one of {sorted(modes)})")
+        return modes[name]
+
+    au0 = f.table(f.data["au0"], "au0")
+    f.no_extra(au0, ("units", "mode"), "au0")
+    au1 = f.table(f.get(f.data, "au1", ""), "au1")
+    f.no_extra(au1, ("mode", "exteroceptive"), "au1")
+    ext = f.table(f.get(au1, "exteroceptive", "au1"), "au1.exteroceptive")
+    au2 = f.table(f.get(f.data, "au2", ""), "au2")
+    f.no_extra(au2, ("units",), "au2")
+    if f.get(au2, "units", "au2") != list(AU2_UNITS):
+        raise f.err("au2.units", f"must be {list(AU2_UNITS)}")
+    f.no_extra(f.table(f.get(f.data, "au3", ""), "au3"), ("motor_mode", "em_mode"), "au3")
+    f.no_extra(f.table(f.get(f.data, "au4", ""), "au4"), ("mode",), "au4")
+
+    # Layer layout: AU0 0..17, AU1 18..35, AU2 36..43, AU3 44..51, AU4 52..59.
+    starts = tuple(int(x) for x in np.cumsum((0, *AU_LAYER_SIZES[:-1])))
+    s0, s1, s2, s3, s4 = starts
+    n_units = sum(AU_LAYER_SIZES)
+    unit_modes: list[AUMode] = [mode("au0", "mode")] * 18 + [mode("au1", "mode")] * 18
+    unit_modes += [modes["proprioceptive_reflex"]] * 6 + [modes["forward"]] * 2
+    unit_modes += [mode("au3", "motor_mode")] * 6 + [mode("au3", "em_mode")] * 2
+    unit_modes += [mode("au4", "mode")] * 8
+    fb0 = np.zeros(n_units, dtype=np.intp)
+    fb1 = np.zeros(n_units, dtype=np.intp)
+    adaptive: dict[int, str] = {}
+    for a, pair in ext.items():
+        key = f"au1.exteroceptive.{a}"
+        if a not in actions:
+            raise f.err(key, f"unknown action {a!r}")
+        if not isinstance(pair, list) or len(pair) != 2 or any(p not in FB_SLOTS[1:5] for p in pair):
+            raise f.err(key, f"must be two of {list(FB_SLOTS[1:5])}, got {pair!r}")
+        j = actions.index(a)
+        unit_modes[s1 + j] = modes["exteroceptive_reflex"]
+        fb0[s1 + j] = FB_SLOTS.index(pair[0])
+        fb1[s1 + j] = FB_SLOTS.index(pair[1])
+        adaptive[j] = a
+    for k, jn in enumerate(JOINTS):
+        fb0[s2 + k] = fb1[s2 + k] = FB_SLOTS.index(f"mn.{jn}")
+    fb0[s4 : s4 + 8] = fb1[s4 : s4 + 8] = FB_SLOTS.index("enable")
+    units = stack_modes(unit_modes)
+
+    # z = [sisn states (57), au+ (60), au- (60)]
+    nz = sisn.n_states + 2 * n_units
+    pos0, neg0 = sisn.n_states, sisn.n_states + n_units
+    base = np.zeros((n_units * 2, nz))
+    for st, act_idx in enumerate(sisn.actions):  # W_B
+        for ai in act_idx:
+            base[s0 + ai, st] = 1.0
+    for j in range(18):  # W_C = identity from au0+
+        base[s1 + j, pos0 + s0 + j] = 1.0
+    for k in range(8):  # W_E: au2+ -> +1, au2- -> -1 (motors); W_F identity from au3+
+        base[s3 + k, pos0 + s2 + k] = 1.0
+        if k < 6:
+            base[s3 + k, neg0 + s2 + k] = -1.0
+        base[s4 + k, pos0 + s3 + k] = 1.0
+    w_in = np.repeat(base[None], N_SISN_SEL, axis=0)
+
+    wd = f.table(f.get(f.data, "W_D", ""), "W_D")
+    wrs_t = f.table(f.get(f.data, "W_E_rs", ""), "W_E_rs")
+    w_rs = np.zeros((N_SISN_SEL, 6, 18))
+    targeted: dict[tuple[int, str], bool] = {}
+    for a, entries in wd.items():
+        if a not in actions:
+            raise f.err(f"W_D.{a}", f"unknown action (aun.toml [au0] units: {list(actions)})")
+        j = actions.index(a)
+        entries = f.table(entries, f"W_D.{a}")
+        for unit, v in entries.items():
+            key = f"W_D.{a}.{unit}"
+            if unit not in AU2_UNITS or unit == "M3":
+                raise f.err(
+                    key, f"unknown target unit (expected one of {[u for u in AU2_UNITS if u != 'M3']})"
+                )
+            k = AU2_UNITS.index(unit)
+            if unit in EM_UNITS:
+                x = f.num(v, key, -1.0, 1.0)
+                w_in[:, s2 + k, pos0 + s1 + j] = x
+                continue
+            lo, hi = float(jmin[k]), float(jmax[k])
+            if isinstance(v, dict):
+                if j not in adaptive:
+                    raise f.err(
+                        key, "{pos, neg} targets need an exteroceptive reflex unit (au1.exteroceptive)"
+                    )
+                f.no_extra(v, ("pos", "neg"), key)
+                tp = _per_sisn(f, f.get(v, "pos", key), f"{key}.pos", lo, hi)
+                tn = _per_sisn(f, f.get(v, "neg", key), f"{key}.neg", lo, hi)
+                for sel in range(4):
+                    w_in[sel, s2 + k, pos0 + s1 + j] = tp[sel]
+                    w_in[sel, s2 + k, neg0 + s1 + j] = tn[sel]
+                w_in[:, n_units + s2 + k, pos0 + s1 + j] = 1.0
+                w_in[:, n_units + s2 + k, neg0 + s1 + j] = 1.0
+            else:
+                tg = _per_sisn(f, v, key, lo, hi)
+                for sel in range(4):
+                    w_in[sel, s2 + k, pos0 + s1 + j] = tg[sel]
+                w_in[:, n_units + s2 + k, pos0 + s1 + j] = 1.0
+            targeted[(j, unit)] = True
+            if a not in wrs_t or unit not in wrs_t[a]:
+                raise f.err(f"W_E_rs.{a}.{unit}", f"missing: W_D.{a}.{unit} has a target but no rate")
+    for a, entries in wrs_t.items():
+        if a not in actions:
+            raise f.err(f"W_E_rs.{a}", "unknown action")
+        j = actions.index(a)
+        for unit, v in f.table(entries, f"W_E_rs.{a}").items():
+            key = f"W_E_rs.{a}.{unit}"
+            if unit not in MOTOR_JOINTS:
+                raise f.err(key, f"unknown joint (expected one of {list(MOTOR_JOINTS)})")
+            if (j, unit) not in targeted:
+                raise f.err(key, f"a rate without a target (W_D.{a}.{unit} missing)")
+            rs = _per_sisn(f, v, key, 0.0, 0.2)
+            for sel in range(4):
+                w_rs[sel, JOINTS.index(unit), j] = rs[sel]
+    w_in[4] = w_in[0]
+    w_rs[4] = w_rs[0]
+    return AUNParams(
+        units=units,
+        layer_start=starts,
+        action_names=actions,
+        fb0_idx=fb0,
+        fb1_idx=fb1,
+        w_in=w_in,
+        w_rs=w_rs,
+        en_inhibit=en_inhibit,
+        au2_motor=slice(s2, s2 + 6),
+        au3_motor=slice(s3, s3 + 6),
+        au3_em=slice(s3 + 6, s3 + 8),
+        au4=slice(s4, s4 + 8),
+        modes=modes,
+    )
+
+
+def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
+    names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.om"]
+    names += ["loco.spn.speed", "loco.spn.roll", "loco.cpg.o1", "loco.cpg.o2", "loco.vrn.out", "loco.an.out"]
+    names += [f"ipn.n{j}" for j in range(N_IPN)]
+    flat_names = []
+    for k, (off, m) in enumerate(zip(sisn.offsets, sisn.counts, strict=True)):
+        flat_names += [(f"sisn{k}.n{2 * i}", f"sisn{k}.n{2 * i + 1}") for i in range(m)]
+        del off
+    names += [s for s, _ in flat_names]  # state neurons (even), flat order
+    names += [o for _, o in flat_names]  # output neurons (odd), flat order
+    names += [f"sisn{k}.state" for k in range(4)]
+    units = []
+    for layer, n in enumerate(AU_LAYER_SIZES):
+        units += [f"au{layer}.u{j}" for j in range(n)]
+    names += [u + "+" for u in units] + [u + "-" for u in units]
+    names += [f"mn.{j}" for j in JOINTS] + ["mn.em_front", "mn.em_hind"]
+    return tuple(names)
+
+
+def load_params(settings: ControllerSettings | None = None, *, data_dir: Path | None = None) -> Params:
+    """Read and validate the shipped weights; `data_dir` replaces the package data (tests)."""
+    s = settings if settings is not None else ControllerSettings()
+    s.validate()
+    home, jmin, jmax = _joints(_read("joints.toml", data_dir))
+    ipn_w, ipn_nu, ipn_scale, ipn_docs = _ipn(_read("ipn.toml", data_dir))
+    aun_f = _read("aun.toml", data_dir)
+    actions = _aun_actions(aun_f)
+    sisn = _sisn(_read("sisn.toml", data_dir), actions)
+    aun = _aun(aun_f, actions, sisn, jmin, jmax)
+    w11, w12 = cpg_weights(s.cpg_alpha, s.cpg_period_ticks)
+    off = (s.m1_offset_rad, s.m2_offset_rad, s.m4_offset_rad)
+    x, z, pitch = fk(home[1], home[2], home[4], s.link1_m, s.link2_m, s.ankle_m, off)
+    if abs(pitch) > 0.05 or abs(z) > 0.02:
+        raise ValueError(
+            "m2_offset_rad: the home posture must put the soles parallel and level "
+            f"(pitch {pitch:.3f} rad, dz {z:.3f} m)"
+        )
+    # Round-trip once so a bad geometry fails at load, not mid-crawl.
+    m1, m2, m4 = ik(x, 0.0, s.link1_m, s.link2_m, s.ankle_m, off)
+    del m1, m2, m4
+    loco = LoCoParams(
+        cpg_w11=w11,
+        cpg_w12=w12,
+        cpg_amp=cpg_amplitude(s.cpg_alpha, s.cpg_period_ticks),
+        d0_m=x,
+        offsets=off,
+        home=tuple(float(v) for v in home),
+    )
+    win = s.mose_windows()
+    en_base = np.ones(aun.units.n)
+    en_base[aun.au2_motor] = 0.0
+    names = _trace_names(sisn)
+    return Params(
+        settings=s,
+        joint_home=home,
+        joint_min=jmin,
+        joint_max=jmax,
+        ipn_w=ipn_w,
+        ipn_nu=ipn_nu,
+        ipn_scale=ipn_scale,
+        ipn_docs=ipn_docs,
+        sisn=sisn,
+        aun=aun,
+        loco=loco,
+        mose_rules=win,
+        sisn_local_n=tuple(
+            float(2 * i)
+            for off, m in zip(sisn.offsets, sisn.counts, strict=True)
+            for i in range(m)
+            if off >= 0
+        ),
+        aun_w_in=aun.w_in,
+        aun_w_rs=aun.w_rs,
+        aun_en_base=en_base,
+        aun_gain_base=np.ones(aun.units.n),
+        trace_names=names,
+        n_trace=len(names),
+    )

@@ -95,9 +95,7 @@ def filtered_columns(names: Sequence[str]) -> list[str] | None:
     """The recording's own filtered IR0..IR2 trace columns, if it has all three."""
     found: list[str] = []
     for i in range(3):
-        hit = next(
-            (n for n in names for p in _FILTERED_PATTERNS if re.fullmatch(p.format(i=i), n)), None
-        )
+        hit = next((n for n in names for p in _FILTERED_PATTERNS if re.fullmatch(p.format(i=i), n)), None)
         if hit is None:
             return None
         found.append(hit)

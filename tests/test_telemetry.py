@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from structlog.testing import capture_logs
 
 from avisd.records import PhaseTimes, TickRecord
@@ -38,12 +39,12 @@ def make_tick(
     tick: int,
     *,
     trace_names: Sequence[str] | None = TRACE_NAMES,
-    trace_values: Sequence[float] | None = None,
+    trace_values: Sequence[float] | NDArray[np.float64] | None = None,
     mode: str = "RUN",
     joints: bool = True,
     sensors: bool = True,
     magnets: tuple[bool, bool] = (True, True),
-    goal_rad: Sequence[float] | None = None,
+    goal_rad: Sequence[float] | NDArray[np.float64] | None = None,
     ir_mm: Sequence[float] = (300.0, 0.0, 80.0, 20.0, 20.0, 20.0, 20.0),
     period_s: float = 1 / 30,
 ) -> TickRecord:

@@ -164,11 +164,12 @@ class TickLoop:
                 next_k = max(next_k, int((end_s - t0_s) // period_s) + 1)
             self.stats.add(record, lateness_s, overrun, next_k - k - 1)
             ran += 1
-            if end_s >= next_stats_s:
+            next_deadline_s = t0_s + next_k * period_s
+            if next_deadline_s >= next_stats_s - 1e-9 * period_s:
+                # In the slack before the next deadline, so the log line never delays a tick.
                 self._log.info("tick_stats", period_s=period_s, **self.stats.take_window())
-                next_stats_s += self.stats_interval_s * max(
-                    1, int((end_s - next_stats_s) // self.stats_interval_s) + 1
-                )
+                while next_stats_s <= next_deadline_s + 1e-9 * period_s:
+                    next_stats_s += self.stats_interval_s
             if max_ticks is not None and ran >= max_ticks:
                 break
             if stop_when is not None and stop_when(record):

@@ -328,7 +328,7 @@ class ControlServer:
         try:
             sock.bind(tmp)
             os.chmod(tmp, self._mode)
-            if gid != -1:
+            if gid not in (-1, os.stat(tmp).st_gid):  # chown(2) only when it changes something
                 try:
                     os.chown(tmp, -1, gid)
                 except PermissionError as exc:

@@ -35,6 +35,7 @@ import contextlib
 import math
 import os
 import select
+import termios
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -185,6 +186,12 @@ class StandalonePlant:
             s.set(ct.MOVING, int(velocity_raw != 0))
             s.set(ct.PRESENT_CURRENT, 0)
 
+
+_TERMIOS_BAUD = {
+    getattr(termios, f"B{b}"): b
+    for b in (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+    if hasattr(termios, f"B{b}")
+}
 
 # Writable ranges (address, end exclusive) of the X-series table; everything else answers Access Error.
 _WRITABLE = ((7, 64), (64, 70), (76, 120), (168, 252), (578, 662))
@@ -395,8 +402,33 @@ class DynamixelEmulator:
             return 0.0
         return raw * ct.WATCHDOG_UNIT_S
 
+    def _line_baud(self) -> int | None:
+        """The baud the client set on the pty (termios is shared by every fd of the slave)."""
+        if self._pty is None:
+            return None
+        try:
+            speed = termios.tcgetattr(self._pty.slave_fd)[5]
+        except termios.error:
+            return None
+        return _TERMIOS_BAUD.get(speed)
+
     def _execute(self, master: int, inst: p2.Instruction) -> None:
         self.log.append((inst.dxl_id, inst.instruction))
+        line_baud = self._line_baud()
+        if line_baud is not None:
+            # A servo hears only packets at its own Baud Rate (8); at another rate it sees noise.
+            listening = [s for s in self.servos.values() if ct.BAUD_CODES.get(line_baud) == s.get(ct.BAUD_RATE)]
+            if len(listening) != len(self.servos):
+                saved = self.servos
+                self.servos = {s.dxl_id: s for s in listening}
+                try:
+                    self._execute_heard(master, inst)
+                finally:
+                    self.servos = saved
+                return
+        self._execute_heard(master, inst)
+
+    def _execute_heard(self, master: int, inst: p2.Instruction) -> None:
         op = inst.instruction
         if inst.dxl_id == p2.BROADCAST_ID:
             if op == p2.PING:

@@ -1,0 +1,61 @@
+"""make_emulated_hal: the real drivers over the pty device emulators (`[hal] kind = "emulated"`).
+
+Rules: the whole hardware path except the wires: DynamixelServoBus over the servo-bus emulator,
+SerialSensorBoard over the sensor-board emulator, GpioMagnets on gpiozero's MockFactory. The emulators
+run standalone (servos move toward their goals at profile speed, a fixed sensor scene) unless a plant
+and a sensor source are given, e.g. adapters over stream C's SimWorld. `Hal.world` is the
+`EmulatedDevices` bundle so the runner can stop the emulators and inspect them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from hal.ports import Clock, Hal
+from hal.real import make_real_hal
+from hal.settings import DEFAULT_JOINTS, DynamixelSettings, JointSettings, MagnetSettings, SensorBoardSettings
+from hal.sim.emulators.dynamixel import DynamixelEmulator, ServoPlant
+from hal.sim.emulators.sensorboard import SensorBoardEmulator, SensorSource
+
+
+@dataclass
+class EmulatedDevices:
+    servo_bus: DynamixelEmulator
+    sensor_board: SensorBoardEmulator
+    world: Any = None  # the plant's world, when one backs the emulators
+
+    def stop(self) -> None:
+        self.servo_bus.stop()
+        self.sensor_board.stop()
+
+
+def make_emulated_hal(
+    config: Any = None,
+    *,
+    clock: Clock,
+    plant: ServoPlant | None = None,
+    source: SensorSource | None = None,
+    emulator_clock: Clock = time.monotonic,
+    world: Any = None,
+) -> Hal:
+    dyn: DynamixelSettings = getattr(config, "dynamixel", None) or DynamixelSettings()
+    sb: SensorBoardSettings = getattr(config, "sensorboard", None) or SensorBoardSettings()
+    mag: MagnetSettings = getattr(config, "magnets", None) or MagnetSettings()
+    joints: Mapping[str, JointSettings] = getattr(config, "joints", None) or DEFAULT_JOINTS
+    bus = DynamixelEmulator(
+        DynamixelEmulator.for_joints(joints, dyn), plant=plant, clock=emulator_clock
+    ).start()
+    board = SensorBoardEmulator(source=source, clock=emulator_clock).start()
+    hal = make_real_hal(
+        clock=clock,
+        dynamixel=dataclasses.replace(dyn, port=bus.path),
+        sensorboard=dataclasses.replace(sb, port=board.path),
+        magnets=dataclasses.replace(mag, pin_factory="mock"),
+        joints=joints,
+    )
+    hal.world = EmulatedDevices(bus, board, world)
+    return hal

@@ -15,8 +15,8 @@ Rules:
   class's bounding box, each side then pushed outward to the midpoint of the gap to the nearest sample of
   another class that the box would newly capture, or to the range limit when nothing blocks it (maximum
   margin, "don't care" where the data allow).
-- Held-out accuracy uses a seeded split of contiguous blocks of ticks (neighbouring ticks are nearly
-  identical, so a per-tick split would flatter the fit).
+- Held-out accuracy uses a seeded split of contiguous blocks of ticks, stratified by condition (neighbouring
+  ticks are nearly identical, so a per-tick split would flatter the fit).
 - Pure functions; printing and files live in avisd/commands/calibrate.py, the figure in avisd/plot.py.
 """
 
@@ -257,13 +257,18 @@ def fit_windows(
     return windows
 
 
-def split_blocks(block: NDArray[np.int64], *, test_fraction: float, seed: int) -> NDArray[np.bool_]:
-    """Seeded held-out mask: whole blocks go to the test set with probability `test_fraction`."""
-    ids = np.unique(block)
+def split_blocks(
+    block: NDArray[np.int64], condition: NDArray[np.str_], *, test_fraction: float, seed: int
+) -> NDArray[np.bool_]:
+    """Seeded held-out mask, stratified by condition: a share `test_fraction` of each condition's blocks."""
     rng = np.random.default_rng(seed)
-    n_test = max(1, round(test_fraction * len(ids))) if len(ids) > 1 else 0
-    test_ids = rng.choice(ids, size=n_test, replace=False) if n_test else np.array([], dtype=np.int64)
-    return np.isin(block, test_ids)
+    test_ids: list[int] = []
+    for c in sorted(set(condition.tolist())):
+        ids = np.unique(block[condition == c])
+        n_test = min(len(ids) - 1, max(1, round(test_fraction * len(ids)))) if len(ids) > 1 else 0
+        if n_test > 0:
+            test_ids += rng.choice(ids, size=n_test, replace=False).tolist()
+    return np.isin(block, np.array(test_ids, dtype=np.int64))
 
 
 @dataclass(frozen=True)
@@ -300,7 +305,7 @@ def calibrate(
     sources: Sequence[str] = (),
 ) -> Calibration:
     base = base or ControllerSettings()
-    test = split_blocks(samples.block, test_fraction=test_fraction, seed=seed)
+    test = split_blocks(samples.block, samples.condition, test_fraction=test_fraction, seed=seed)
     train = ~test
     om = samples.om
     windows = fit_windows(samples.x[train], om[train], none_mm=base.mose_none_mm, trim=trim)

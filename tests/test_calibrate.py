@@ -1,0 +1,162 @@
+"""MoSe calibration: the window fit, the rule order, the filter, the TOML and the command end to end."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avisd.calibrate import (
+    CONDITIONS,
+    calibrate,
+    calibration_toml,
+    canonical_condition,
+    classify,
+    fit_windows,
+    lowpass_ir,
+    samples_from_arrays,
+)
+from avisd.cli import main
+from avisd.config import loads
+from avisd.telemetry import Recorder
+from controller.settings import ControllerSettings
+from tests.test_telemetry import make_tick
+
+NONE = 400.0
+# Known generating boxes per condition: (lo, hi) per filtered IR0, IR1, IR2; None = sees nothing (400).
+TRUTH: dict[str, tuple[tuple[float, float] | None, ...]] = {
+    "normal": (None, None, (50.0, 90.0)),
+    "obstacle": ((60.0, 140.0), None, (50.0, 90.0)),
+    "plus45": ((200.0, 300.0), None, (20.0, 40.0)),
+    "plus90": ((60.0, 140.0), (120.0, 180.0), (50.0, 90.0)),
+    "plus135": ((150.0, 250.0), (60.0, 100.0), (50.0, 90.0)),
+    "minus45": (None, None, (150.0, 250.0)),
+}
+
+
+def _cluster(rng: np.random.Generator, spec: tuple[tuple[float, float] | None, ...], n: int) -> np.ndarray:
+    cols = [np.full(n, NONE) if w is None else rng.uniform(w[0], w[1], n) for w in spec]
+    return np.stack(cols, axis=1)
+
+
+def _synthetic(seed: int = 1, n: int = 600) -> list[tuple[str, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    return [(c, _cluster(rng, spec, n)) for c, spec in TRUTH.items()]
+
+
+def test_fit_recovers_known_thresholds_with_98_percent_held_out_accuracy() -> None:
+    cal = calibrate(samples_from_arrays(_synthetic()), seed=0)
+    assert cal.test_accuracy >= 0.98
+    w = cal.windows
+    assert 40.0 < w[3][2][1] < 50.0  # +45: IR2 closer than every other condition's
+    assert 90.0 < w[4][2][0] < 150.0  # -45: IR2 farther than the crawl reading
+    assert 180.0 < w[2][1][1] < NONE  # 90..135: IR1 sees the next pipe, others see nothing above
+    assert 140.0 < w[5][0][1] < NONE  # flange: IR0 close ahead
+    assert w[5][1][1] == NONE  # and IR1 "don't care up to nothing"
+
+
+def test_fit_generalises_to_fresh_samples_of_the_same_conditions() -> None:
+    cal = calibrate(samples_from_arrays(_synthetic(seed=1)), seed=0)
+    fresh = samples_from_arrays(_synthetic(seed=7))
+    table = dict(zip((2, 3, 4, 5), cal.settings.mose_windows(), strict=True))
+    assert (classify(table, fresh.x) == fresh.om).mean() >= 0.98  # type: ignore[arg-type]
+
+
+def test_confusion_rows_are_conditions_and_columns_oms() -> None:
+    cal = calibrate(samples_from_arrays(_synthetic()), seed=0)
+    assert cal.conditions == tuple(CONDITIONS)
+    assert cal.confusion.shape == (6, 5)
+    assert cal.confusion.sum() == cal.n_test
+    i = cal.conditions.index("plus135")
+    assert cal.confusion[i].argmax() == CONDITIONS["plus135"] - 1
+
+
+def test_rules_are_tested_in_om_order_and_the_first_match_wins() -> None:
+    everything = ((0.0, NONE), (0.0, NONE), (0.0, NONE))
+    x = np.array([[100.0, 100.0, 100.0]])
+    assert classify({3: everything, 5: everything}, x)[0] == 3
+    assert classify({}, x)[0] == 1
+
+
+def test_window_bounds_are_inclusive() -> None:
+    box = ((100.0, 200.0), (0.0, NONE), (0.0, NONE))
+    x = np.array([[100.0, NONE, NONE], [200.0, 0.0, 0.0], [200.1, 0.0, 0.0]])
+    assert classify({5: box}, x).tolist() == [5, 5, 1]
+
+
+def test_oms_without_data_are_left_out_of_the_fit() -> None:
+    rng = np.random.default_rng(0)
+    x = np.concatenate([_cluster(rng, TRUTH["normal"], 50), _cluster(rng, TRUTH["obstacle"], 50)])
+    om = np.array([1] * 50 + [5] * 50)
+    assert set(fit_windows(x, om, none_mm=NONE)) == {5}
+
+
+def test_lowpass_maps_nothing_to_the_sensor_range_before_filtering() -> None:
+    raw = np.array([[0.0], [0.0], [100.0]])
+    out = lowpass_ir(raw, gain=0.5, none_mm=NONE)
+    np.testing.assert_allclose(out[:, 0], [NONE, NONE, 250.0])
+
+
+def test_condition_names_accept_the_papers_spelling() -> None:
+    assert canonical_condition("+45") == "plus45"
+    assert canonical_condition("flange") == "obstacle"
+    with pytest.raises(ValueError, match="unknown condition"):
+        canonical_condition("+60")
+
+
+def test_calibration_toml_loads_as_the_controller_settings() -> None:
+    cal = calibrate(samples_from_arrays(_synthetic()), seed=0)
+    text = calibration_toml(cal)
+    cfg = loads(text, "mose-calibration.toml")
+    assert cfg.controller == cal.settings
+    assert cfg.controller.om3_ir2_max_mm == pytest.approx(cal.windows[3][2][1], abs=0.05)
+
+
+def _record_condition(path: Path, cond: str, rng: np.random.Generator, n: int = 150) -> Path:
+    spec = TRUTH[cond]
+    rec = Recorder(path, start=False)
+    # Raw readings in the middle of the known box, with small noise; "nothing" is a raw 0.
+    centre = [0.0 if w is None else 0.5 * (w[0] + w[1]) for w in spec]
+    for t in range(n):
+        ir = [0.0 if c == 0.0 else c + rng.normal(0.0, 3.0) for c in centre]
+        rec(make_tick(t, trace_names=None, ir_mm=(*ir, 20.0, 20.0, 20.0, 20.0)))
+    rec.close()
+    return path
+
+
+def test_calibrate_command_writes_a_loadable_toml_and_the_scatter(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    rng = np.random.default_rng(3)
+    for cond in TRUTH:
+        d = tmp_path / "rec" / cond
+        d.mkdir(parents=True)
+        _record_condition(d / "a.npy", cond, rng)
+    out, png = tmp_path / "mose.toml", tmp_path / "mose.png"
+    rc = main(["calibrate", "mose", str(tmp_path / "rec"), "--out", str(out), "--plot", str(png)])
+    assert rc == 0
+    with out.open("rb") as f:
+        table = tomllib.load(f)
+    assert set(table) == {"controller"}
+    cfg = loads(out.read_text(), str(out))
+    assert isinstance(cfg.controller, ControllerSettings)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_calibrate_command_refuses_to_write_below_the_accuracy_bar(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    a = _record_condition(tmp_path / "n.npy", "normal", rng)
+    b = _record_condition(tmp_path / "m.npy", "normal", rng)  # labelled -45 but identical readings
+    out = tmp_path / "mose.toml"
+    rc = main(["calibrate", "mose", f"normal={a}", f"minus45={b}", "--out", str(out)])
+    assert rc == 1
+    assert not out.exists()
+
+
+def test_calibrate_command_rejects_an_unknown_condition(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    a = _record_condition(tmp_path / "n.npy", "normal", np.random.default_rng(0), n=40)
+    assert main(["calibrate", "mose", f"sideways={a}"]) == 2
+    assert "unknown condition" in capsys.readouterr().err

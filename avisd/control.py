@@ -550,6 +550,7 @@ class ControlServer:
         started_s = time.monotonic()
         reply: dict[str, Any]
         outcome: object
+        message: str | None = None
         try:
             result = await asyncio.wait_for(
                 self._handler(req.method, req.params, req.conn.peer), self._request_timeout_s
@@ -561,6 +562,7 @@ class ControlServer:
         except RequestError as exc:
             reply = error_reply(req.id, int(exc.code), str(exc.message))
             outcome = exc.code
+            message = str(exc.message)
         except TimeoutError:
             self._stats["handler_timeouts"] += 1
             reply = error_reply(
@@ -583,6 +585,7 @@ class ControlServer:
             id=req.id,
             outcome=outcome,
             duration_ms=round((time.monotonic() - started_s) * 1000.0, 2),
+            **({"message": message} if message is not None else {}),
             **_peer_fields(req.conn.peer),
         )
         self._send(req.conn, reply)

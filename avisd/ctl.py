@@ -139,6 +139,8 @@ class ControlClient:
             err = reply["error"] if isinstance(reply["error"], dict) else {}
             code = err.get("code")
             message = str(err.get("message", "error without a message"))
+            if message.startswith("refused: "):
+                message = message[len("refused: ") :]  # "start refused: refused: ..." reads badly
             exit_code = EXIT_USAGE if code == _INVALID_PARAMS else EXIT_REFUSED
             raise CtlError(exit_code, f"{method} refused: {message}", reply={"error": err})
         result = reply.get("result")

@@ -682,6 +682,33 @@ async def test_socket_file_gets_the_configured_mode_and_group(sock_path: str) ->
     await served(server, body)
 
 
+@pytest.mark.skipif(os.geteuid() != 0, reason="chown to a group we are not in needs root")
+@run_async
+async def test_socket_file_is_given_to_another_group_by_name(sock_path: str) -> None:
+    other = next(g for g in grp.getgrall() if g.gr_gid != os.getgid())
+    server, _ = make_server(sock_path, group=other.gr_name)
+
+    async def body() -> None:
+        assert os.stat(sock_path).st_gid == other.gr_gid
+
+    await served(server, body)
+
+
+@run_async
+async def test_refusals_are_logged_with_their_message(sock_path: str) -> None:
+    server, _ = make_server(sock_path)
+
+    async def body() -> None:
+        client = await Client.connect(sock_path)
+        with structlog.testing.capture_logs() as logs:
+            await client.call("start", {"behave": "refuse"})
+        await client.close()
+        (event,) = [e for e in logs if e["event"] == "control.request"]
+        assert (event["outcome"], event["message"]) == (REFUSED, "refused: not in HOLD")
+
+    await served(server, body)
+
+
 @run_async
 async def test_missing_group_is_a_clear_error(sock_path: str) -> None:
     server, _ = make_server(sock_path, group="no-such-group-avisd")

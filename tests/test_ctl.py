@@ -187,7 +187,7 @@ def test_refused_command_exits_1_with_one_line(sock_path: str, daemon: FakeDaemo
     code, out, err = avisctl("--socket", sock_path, "start")
     assert code == 1
     assert out == ""
-    assert err == "avisctl: start refused: refused: start not allowed in ESTOP\n"
+    assert err == "avisctl: start refused: start not allowed in ESTOP\n"
 
 
 def test_refused_command_with_json_prints_the_error_object(sock_path: str, daemon: FakeDaemon) -> None:

@@ -6,10 +6,10 @@ Rules:
   display needed. A missing matplotlib raises PlotUnavailable with the install hint.
 - Everything is drawn from the recording's columns (avisd/telemetry.py), looked up by name; a panel whose
   columns are missing says so instead of failing, so a recording without a controller trace still plots.
-- Columns used: `mose.om` (OM), `sisnK.*` (SISN K activity: the state neurons `sisnK.sN` when present,
-  else every `sisnK.*` column), `mn.M0..M5` (motor neurons; fall back to `goal.MK_rad`), `magnet.front`
-  / `magnet.hind` (gait diagram: attached = blue, detached = white), `world.<point>.x_m` / `.z_m` (side
-  view, a chain through the points in column order, in the pipeline's x-z plane).
+- Columns used: `mose.om` (OM); `sisnK.*` (SISN K activity: a heatmap of the state neurons, `sisnK.sN` or
+  the controller's even `sisnK.nN`, else every `sisnK.*` column); `mn.M0..M5` (motor neurons; fall back
+  to `goal.MK_rad`); `magnet.front` / `magnet.hind` (gait diagram: attached = blue, detached = white);
+  `world.<point>.x_m` / `.z_m` (side view: a chain through the points in column order, x-z plane).
 - Transitions are the ticks where OM leaves 1; each is marked on every panel in its SISN's colour.
 
 API:
@@ -105,9 +105,14 @@ def _on_runs(on: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 
 def sisn_columns(names: Sequence[str], k: int) -> list[str]:
+    """State-neuron columns of SISN k in state order: `sisnK.sN`, else the even `sisnK.nN` (the controller
+    alternates state n0, n2, ... and output n1, n3, ... neurons), else every `sisnK.*` column."""
     state = [n for n in names if re.fullmatch(rf"sisn{k}\.s\d+", n)]
     if state:
         return sorted(state, key=lambda n: int(n.rsplit(".s", 1)[1]))
+    even = [n for n in names if re.fullmatch(rf"sisn{k}\.n\d*[02468]", n)]
+    if even:
+        return sorted(even, key=lambda n: int(n.rsplit(".n", 1)[1]))
     return [n for n in names if n.startswith(f"sisn{k}.")]
 
 

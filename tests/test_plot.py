@@ -122,6 +122,11 @@ def test_sisn_state_columns_are_ordered_by_index() -> None:
     assert sisn_columns(names, 1) == ["sisn1.s2", "sisn1.s10"]
 
 
+def test_sisn_state_neurons_are_the_even_n_columns_of_the_controller() -> None:
+    names = ["sisn2.n0", "sisn2.n2", "sisn2.n10", "sisn2.n1", "sisn2.n3", "sisn2.state"]
+    assert sisn_columns(names, 2) == ["sisn2.n0", "sisn2.n2", "sisn2.n10"]
+
+
 def test_world_points_need_both_coordinates() -> None:
     names = ["world.hind_foot.x_m", "world.hind_foot.z_m", "world.apex.x_m"]
     assert world_points(names) == ["hind_foot"]

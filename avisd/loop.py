@@ -4,7 +4,8 @@ Rules:
 - A tick starts at its deadline (or as soon after it as the event loop allows); the next tick is the
   next slot still in the future when this one ends. A late tick never bursts to catch up: the missed
   slots are skipped and counted, and the tick that ran past its successor's deadline is an overrun.
-- Tick indices count slots, skipped ones included, so `tick * period_s` is always the tick's time.
+- Tick indices count slots, skipped ones included, so `t0 + tick * period_s` is always the tick's time;
+  calling run() again resumes on the same grid.
 - Scheduling uses `clock.now()`; phase durations come from the tick's record (measured with the
   clock's perf counter). Lateness is `start - deadline` on the loop clock.
 - No per-tick logging: every `stats_interval_s` of loop time one `tick_stats` event with ticks,
@@ -15,6 +16,7 @@ Rules:
 from __future__ import annotations
 
 import asyncio
+import math
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
@@ -133,6 +135,9 @@ class TickLoop:
         self.stats_interval_s = stats_interval_s
         self.stats = TickStats()
         self._log = structlog.get_logger("avisd.loop")
+        self._t0_s: float | None = None  # the slot grid survives run() being called again
+        self._next_k = 0
+        self._next_stats_s = 0.0
 
     async def run(
         self,
@@ -144,10 +149,14 @@ class TickLoop:
     ) -> None:
         clock = self.clock
         period_s = self.period_s
-        t0_s = clock.now()
-        k = 0
+        if self._t0_s is None:
+            self._t0_s = clock.now()
+            self._next_stats_s = self._t0_s + self.stats_interval_s
+        t0_s = self._t0_s
+        # Resume on the same grid: the first slot not yet in the past.
+        k = max(self._next_k, math.ceil((clock.now() - t0_s) / period_s - 1e-9))
         ran = 0
-        next_stats_s = t0_s + self.stats_interval_s
+        next_stats_s = self._next_stats_s
         while stop is None or not stop.is_set():
             deadline_s = t0_s + k * period_s
             await clock.sleep_until(deadline_s)
@@ -170,8 +179,10 @@ class TickLoop:
                 self._log.info("tick_stats", period_s=period_s, **self.stats.take_window())
                 while next_stats_s <= next_deadline_s + 1e-9 * period_s:
                     next_stats_s += self.stats_interval_s
-            if max_ticks is not None and ran >= max_ticks:
-                break
+            self._next_k = next_k
+            self._next_stats_s = next_stats_s
             if stop_when is not None and stop_when(record):
+                break
+            if max_ticks is not None and ran >= max_ticks:
                 break
             k = next_k

@@ -21,7 +21,9 @@ from hal.ports import Hal, JointState, MagnetState, PortStats, SensorFrame
 HOME_RAD = np.array([0.0, -0.9, 1.54, 0.0, -0.85, 0.0])
 
 
-def joint_state(position_rad: NDArray[np.float64], hardware_error_raw: tuple[int, ...] = (0,) * 6) -> JointState:
+def joint_state(
+    position_rad: NDArray[np.float64], hardware_error_raw: tuple[int, ...] = (0,) * 6
+) -> JointState:
     z = np.zeros(6)
     return JointState(
         position_rad=np.array(position_rad, dtype=np.float64),
@@ -194,6 +196,10 @@ class FakeController:
         self.steps += 1
         if self.raise_at is not None and self.steps == self.raise_at:
             raise RuntimeError("scripted controller failure")
-        goal = obs.joint_rad + self.offset_rad if self.goal_fn is None else self.goal_fn(self.steps, obs.joint_rad)
+        goal = (
+            obs.joint_rad + self.offset_rad
+            if self.goal_fn is None
+            else self.goal_fn(self.steps, obs.joint_rad)
+        )
         trace = Trace(TRACE_NAMES, np.array([self.om, 0.9, 0.1]))
         return state + 1, Command(joint_goal_rad=goal, magnet_on=self.magnets), trace

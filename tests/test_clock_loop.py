@@ -14,11 +14,20 @@ from tests.conftest import run
 PERIOD_S = 0.1
 
 
-def record(slot: TickSlot, phases: PhaseTimes = PhaseTimes()) -> TickRecord:
+def record(slot: TickSlot, phases: PhaseTimes | None = None) -> TickRecord:
     return TickRecord(
-        tick=slot.tick, t_s=slot.t_s, lateness_s=slot.lateness_s, mode="HOLD", joints=None, sensors=None,
-        obs=None, proposed=None, applied_goal_rad=np.zeros(6), applied_magnets=(True, True), trace=None,
-        phases=phases,
+        tick=slot.tick,
+        t_s=slot.t_s,
+        lateness_s=slot.lateness_s,
+        mode="HOLD",
+        joints=None,
+        sensors=None,
+        obs=None,
+        proposed=None,
+        applied_goal_rad=np.zeros(6),
+        applied_magnets=(True, True),
+        trace=None,
+        phases=phases or PhaseTimes(),
     )
 
 

@@ -60,7 +60,9 @@ def test_unknown_joint_is_named() -> None:
 
 
 def test_bool_is_not_an_int() -> None:
-    assert error_of("[joints.M1]\nid = true\n") == "c.toml: joints.M1.id: expected an integer, got boolean true"
+    assert (
+        error_of("[joints.M1]\nid = true\n") == "c.toml: joints.M1.id: expected an integer, got boolean true"
+    )
 
 
 def test_int_is_accepted_for_a_float() -> None:
@@ -74,7 +76,7 @@ def test_float_is_not_an_int() -> None:
 
 
 def test_string_is_not_a_number() -> None:
-    assert error_of("[loop]\nperiod_s = \"fast\"\n") == "c.toml: loop.period_s: expected a number, got 'fast'"
+    assert error_of('[loop]\nperiod_s = "fast"\n') == "c.toml: loop.period_s: expected a number, got 'fast'"
 
 
 def test_nan_is_refused() -> None:
@@ -97,11 +99,16 @@ def test_duplicate_servo_id_across_joints() -> None:
 
 
 def test_duplicate_magnet_pin() -> None:
-    assert error_of("[magnets]\nhind_pin = 17\n") == "c.toml: magnets.hind_pin: duplicate pin 17, already front_pin"
+    assert (
+        error_of("[magnets]\nhind_pin = 17\n")
+        == "c.toml: magnets.hind_pin: duplicate pin 17, already front_pin"
+    )
 
 
 def test_cross_field_check_names_the_key() -> None:
-    assert error_of("[joints.M1]\nmin_rad = 1.0\n").startswith("c.toml: joints.M1.min_rad: must be below max_rad")
+    assert error_of("[joints.M1]\nmin_rad = 1.0\n").startswith(
+        "c.toml: joints.M1.min_rad: must be below max_rad"
+    )
 
 
 def test_section_that_is_not_a_table() -> None:
@@ -123,7 +130,9 @@ def test_octal_socket_mode_is_accepted() -> None:
     assert loads("[control]\nsocket_mode = 0o600\n", "c.toml").control.socket_mode == 0o600
 
 
-def test_config_check_exit_2_with_one_line_and_no_traceback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_config_check_exit_2_with_one_line_and_no_traceback(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[dynamixel]\nbaud = 9600\n")
     assert main(["config", "check", str(bad)]) == 2
@@ -135,7 +144,7 @@ def test_config_check_exit_2_with_one_line_and_no_traceback(tmp_path: Path, caps
 
 def test_config_check_ok(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     good = tmp_path / "good.toml"
-    good.write_text("[hal]\nkind = \"sim\"\n")
+    good.write_text('[hal]\nkind = "sim"\n')
     assert main(["config", "check", str(good)]) == 0
 
 

@@ -98,7 +98,9 @@ def test_release_of_one_of_two_attached_feet_is_accepted() -> None:
 
 
 def test_release_of_the_last_attached_foot_is_refused() -> None:
-    d = transition(at(Mode.ESTOP), Event("release", foot="front", confirm=True), Context(attached=(True, False)))
+    d = transition(
+        at(Mode.ESTOP), Event("release", foot="front", confirm=True), Context(attached=(True, False))
+    )
     assert not d.accepted
     assert "last one attached" in d.reason
 
@@ -110,7 +112,9 @@ def test_release_of_the_last_attached_foot_with_force() -> None:
 
 
 def test_release_of_a_detached_foot_is_not_the_last_foot() -> None:
-    d = transition(at(Mode.HOLD), Event("release", foot="hind", confirm=True), Context(attached=(True, False)))
+    d = transition(
+        at(Mode.HOLD), Event("release", foot="hind", confirm=True), Context(attached=(True, False))
+    )
     assert d.accepted and not d.forced
 
 

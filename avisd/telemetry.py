@@ -38,6 +38,7 @@ API (for the daemon and `avisd sim`):
     rec.close()       # flush, final header, join the writer (bounded)
     rec.stats()       # RecorderStats(rows_written, rows_dropped, rows_pending, bytes, stopped)
     Recorder.from_settings(TelemetrySettings, ...) -> Recorder | None  # None: [telemetry] enabled = false
+    sim_pose_extra(hal.world) -> extra hook with the simulated robot's pose (for the side view)
 """
 
 from __future__ import annotations
@@ -215,6 +216,45 @@ def _unique_names(fixed: Sequence[str], names: Sequence[str], prefix: str) -> li
 
 def _fill_value(fmt: str) -> Any:
     return {"<f8": np.nan, "<i8": -1, "S8": b""}[fmt]
+
+
+# Bodies of the simulated robot (hal/sim/model.py) whose origins make the side-view chain, hind to front:
+# hind sole centre, M1 axis, M2 axis (apex), M4 axis, front sole centre.
+SIM_POSE_BODIES: tuple[str, ...] = ("hind_foot", "link1", "apex", "front_ankle", "front_foot")
+
+
+def sim_pose_extra(world: Any) -> ExtraFn:
+    """An `extra` hook for `avisd sim --record`: the robot's pose in the pipeline's x-z plane from a SimWorld.
+
+    Columns: world.<body>.x_m / world.<body>.z_m for SIM_POSE_BODIES, and world.distance_mm. Uses
+    `world.pose_points_m()` ({name: (x, y, z)}) if the world offers it, else the body origins of its MuJoCo
+    model (`world.model.body(name).id`, `world.data.xpos`), read without importing mujoco. Called on the
+    loop thread after the write phase, when the physics is not stepping.
+    """
+    pose_fn = getattr(world, "pose_points_m", None)
+    ids: list[tuple[str, int]] = []
+    if not callable(pose_fn):
+        model = world.model
+        ids = [(b, int(model.body(b).id)) for b in SIM_POSE_BODIES]
+    distance_fn = getattr(world, "distance_mm", None)
+
+    def extra() -> dict[str, float]:
+        out: dict[str, float] = {}
+        if callable(pose_fn):
+            points = pose_fn()
+            for name, p in points.items():
+                out[f"world.{name}.x_m"] = float(p[0])
+                out[f"world.{name}.z_m"] = float(p[2])
+        else:
+            xpos = world.data.xpos
+            for name, i in ids:
+                out[f"world.{name}.x_m"] = float(xpos[i, 0])
+                out[f"world.{name}.z_m"] = float(xpos[i, 2])
+        if callable(distance_fn):
+            out["world.distance_mm"] = float(distance_fn())
+        return out
+
+    return extra
 
 
 # --------------------------------------------------------------------------------------------- header

@@ -17,7 +17,15 @@ from numpy.typing import NDArray
 from structlog.testing import capture_logs
 
 from avisd.records import PhaseTimes, TickRecord
-from avisd.telemetry import Recorder, TelemetrySettings, fixed_columns, load, load_meta
+from avisd.telemetry import (
+    SIM_POSE_BODIES,
+    Recorder,
+    TelemetrySettings,
+    fixed_columns,
+    load,
+    load_meta,
+    sim_pose_extra,
+)
 from controller.api import Command, Trace
 from hal.ports import JointState, SensorFrame
 
@@ -395,3 +403,46 @@ def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path: Path) -> None:
     a = np.load(path)
     np.testing.assert_array_equal(a["tick"], np.arange(len(a)))  # every row on disk is whole and in order
     assert len(a) >= last + 1 - 200  # at most one second (200 ticks) lost
+
+
+class FakePoseWorld:
+    def pose_points_m(self) -> dict[str, tuple[float, float, float]]:
+        return {"hind_foot": (0.1, 0.0, 0.08), "front_foot": (0.4, 0.0, 0.08)}
+
+    def distance_mm(self) -> float:
+        return 12.5
+
+
+class FakeModelWorld:
+    """Looks like SimWorld's MuJoCo model/data: body(name).id and data.xpos (n, 3)."""
+
+    class _Body:
+        def __init__(self, i: int) -> None:
+            self.id = i
+
+    class _Model:
+        def body(self, name: str) -> FakeModelWorld._Body:
+            return FakeModelWorld._Body(SIM_POSE_BODIES.index(name) + 1)
+
+    class _Data:
+        xpos = np.array([[0.0, 0.0, 0.0]] + [[0.1 * i, 0.0, 0.01 * i] for i in range(1, 6)])
+
+    model = _Model()
+    data = _Data()
+
+
+def test_sim_pose_extra_uses_the_worlds_pose_points() -> None:
+    extra = sim_pose_extra(FakePoseWorld())()
+    assert extra == {
+        "world.hind_foot.x_m": 0.1,
+        "world.hind_foot.z_m": 0.08,
+        "world.front_foot.x_m": 0.4,
+        "world.front_foot.z_m": 0.08,
+        "world.distance_mm": 12.5,
+    }
+
+
+def test_sim_pose_extra_falls_back_to_the_model_body_origins() -> None:
+    extra = sim_pose_extra(FakeModelWorld())()
+    assert list(extra) == [f"world.{b}.{c}" for b in SIM_POSE_BODIES for c in ("x_m", "z_m")]
+    assert extra["world.apex.x_m"] == pytest.approx(0.3) and extra["world.apex.z_m"] == pytest.approx(0.03)

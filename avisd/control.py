@@ -398,8 +398,9 @@ class ControlServer:
             conn = _Connection(self._next_conn, reader, writer, peer, task=asyncio.current_task())
             if self._closed or len(self._conns) >= self._max_clients:
                 self._stats["rejected_clients"] += 1
-                self._log.info("control.rejected", reason="too many clients", **_peer_fields(peer))
-                self._send(conn, error_reply(None, REFUSED, f"busy: at most {self._max_clients} clients"))
+                reason = "closing" if self._closed else f"busy: at most {self._max_clients} clients"
+                self._log.info("control.rejected", reason=reason, **_peer_fields(peer))
+                self._send(conn, error_reply(None, REFUSED, reason))
                 return
             self._stats["connections"] += 1
             self._conns.add(conn)

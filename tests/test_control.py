@@ -534,6 +534,29 @@ async def test_client_that_vanishes_while_its_request_runs_does_not_hurt_the_ser
 
 
 @run_async
+async def test_good_client_is_served_while_abusers_are_connected(sock_path: str) -> None:
+    server, handler = make_server(sock_path, max_line=4096, max_errors=1000)
+
+    async def body() -> None:
+        silent = await Client.connect(sock_path)  # says nothing
+        slow = await Client.connect(sock_path)  # half a request, never finished
+        await slow.send_raw(b'{"id": 1, "method": "st')
+        noisy = await Client.connect(sock_path)  # a stream of garbage lines
+        good = await Client.connect(sock_path)
+        for i in range(20):
+            await noisy.send_raw(b"\x00\xffnot json at all\n" * 10)
+            assert (await good.call("status", req_id=i))["id"] == i
+        assert handler.methods == ["status"] * 20
+        for _ in range(200):  # every garbage line got its own error reply
+            assert (await noisy.recv())["error"]["code"] == PARSE_ERROR
+        assert server.stats()["protocol_errors"] == 200
+        for c in (silent, slow, noisy, good):
+            await c.close()
+
+    await served(server, body)
+
+
+@run_async
 async def test_clients_beyond_the_limit_are_told_busy_and_disconnected(sock_path: str) -> None:
     server, _ = make_server(sock_path, max_clients=2)
 
@@ -602,7 +625,7 @@ async def test_client_that_does_not_read_its_replies_is_disconnected(sock_path: 
         _reader, writer = await asyncio.open_unix_connection(sock_path)
         writer.write(b'{"id": 1, "method": "status", "params": {"behave": "big"}}\n')
         await writer.drain()
-        for _ in range(200):
+        for _ in range(500):  # up to WAIT_S
             if server.stats()["disconnect_slow_reader"]:
                 break
             await asyncio.sleep(0.01)

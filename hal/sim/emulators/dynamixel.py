@@ -239,6 +239,7 @@ class DynamixelEmulator:
         self._idle = threading.Event()
         self._last_rx_s = clock()
         self.log: list[tuple[int, int]] = []  # (id, instruction) of every executed packet
+        self.writes: list[tuple[int, int, bytes]] = []  # (id, address, data) of every applied write
 
     @staticmethod
     def for_joints(
@@ -497,6 +498,7 @@ class DynamixelEmulator:
         if address <= ct.TORQUE_ENABLE.address < end and s.get(ct.HARDWARE_ERROR_STATUS) & s.get(ct.SHUTDOWN):
             data[ct.TORQUE_ENABLE.address - address] = 0  # shut down: only REBOOT brings torque back
         s.table[address:end] = data
+        self.writes.append((s.dxl_id, address, bytes(data)))
         if address <= ct.BUS_WATCHDOG.address < end:
             self._last_rx_s = self._clock()
         return 0

@@ -27,6 +27,8 @@ Rules:
 - Nothing here raises into the event loop; nothing blocks it (no blocking I/O on the loop).
 - Every command is logged once (structlog "control.request") with the peer's SO_PEERCRED pid, uid and
   gid; status queries log at debug level because `avisctl status --watch` polls twice a second.
+  Rejections and disconnects of misbehaving clients log at info at most once per 10 s per kind (the
+  rest at debug, with a suppressed count), so a client in a reconnect loop cannot flood the journal.
 - The socket file: created under a temporary name, given `mode` and `group`, then renamed into place,
   so it never exists with looser permissions; a stale socket file is removed at start (a live one is
   an error: another daemon is listening), and the file is removed at close if it is still ours.
@@ -199,6 +201,7 @@ class ControlServer:
         request_timeout_s: float = 5.0,
         max_write_buffer: int = 256 * 1024,
         close_timeout_s: float = 1.0,
+        abuse_log_interval_s: float = 10.0,
         methods: Collection[str] | None = DEFAULT_METHODS,
     ) -> None:
         self.path = os.fspath(path)
@@ -214,6 +217,9 @@ class ControlServer:
         self._request_timeout_s = request_timeout_s
         self._max_write_buffer = max_write_buffer
         self._close_timeout_s = close_timeout_s
+        self._abuse_log_interval_s = abuse_log_interval_s
+        self._abuse_logged_s: dict[str, float] = {}  # event -> when it was last logged at info
+        self._abuse_suppressed: dict[str, int] = {}  # event -> how many were not logged since
         self._methods = None if methods is None else frozenset(methods)
         self._log = structlog.get_logger("avisd.control")
         self._server: asyncio.AbstractServer | None = None
@@ -399,7 +405,7 @@ class ControlServer:
             if self._closed or len(self._conns) >= self._max_clients:
                 self._stats["rejected_clients"] += 1
                 reason = "closing" if self._closed else f"busy: at most {self._max_clients} clients"
-                self._log.info("control.rejected", reason=reason, **_peer_fields(peer))
+                self._abuse_log("control.rejected", reason, peer)
                 self._send(conn, error_reply(None, REFUSED, reason))
                 return
             self._stats["connections"] += 1
@@ -437,7 +443,7 @@ class ControlServer:
                 return
             if not line.endswith(b"\n"):
                 self._stats["partial_lines"] += 1  # vanished mid-request: never execute half a line
-                self._log.info("control.partial_line", bytes=len(line), **_peer_fields(conn.peer))
+                self._abuse_log("control.partial_line", f"{len(line)} bytes", conn.peer)
                 await self._finish_pending(conn)
                 return
             self._on_line(conn, line)
@@ -453,7 +459,7 @@ class ControlServer:
             await asyncio.wait_for(conn.idle.wait(), self._request_timeout_s + self._close_timeout_s)
 
     def _disconnect(self, conn: _Connection, reason: str, message: str) -> None:
-        self._log.info("control.disconnect", reason=reason, **_peer_fields(conn.peer))
+        self._abuse_log("control.disconnect", reason, conn.peer)
         self._send(conn, error_reply(None, INVALID_REQUEST if reason != "idle" else REFUSED, message))
 
     async def _close_writer(self, writer: asyncio.StreamWriter) -> None:
@@ -463,6 +469,19 @@ class ControlServer:
         writer.close()
         with contextlib.suppress(ConnectionError, OSError, TimeoutError, RuntimeError):
             await asyncio.wait_for(writer.wait_closed(), self._close_timeout_s)
+
+    def _abuse_log(self, event: str, reason: str, peer: PeerCred) -> None:
+        """Log a rejection or disconnect at info at most once per interval per event (a misbehaving
+        client reconnecting in a loop must not flood the journal); the rest go to debug, counted."""
+        now_s = time.monotonic()
+        last_s = self._abuse_logged_s.get(event)
+        if last_s is not None and now_s - last_s < self._abuse_log_interval_s:
+            self._abuse_suppressed[event] = self._abuse_suppressed.get(event, 0) + 1
+            self._log.debug(event, reason=reason, **_peer_fields(peer))
+            return
+        self._abuse_logged_s[event] = now_s
+        suppressed = self._abuse_suppressed.pop(event, 0)
+        self._log.info(event, reason=reason, suppressed_since_last=suppressed, **_peer_fields(peer))
 
     # ---------------------------------------------------------------- requests
 
@@ -612,7 +631,7 @@ class ControlServer:
         if writer.transport.get_write_buffer_size() > self._max_write_buffer:
             # The client does not read its replies; do not let its backlog grow in our memory.
             self._stats["disconnect_slow_reader"] += 1
-            self._log.info("control.disconnect", reason="slow reader", **_peer_fields(conn.peer))
+            self._abuse_log("control.disconnect", "slow reader", conn.peer)
             writer.transport.abort()
 
 

@@ -718,6 +718,24 @@ async def test_socket_file_is_given_to_another_group_by_name(sock_path: str) -> 
 
 
 @run_async
+async def test_repeated_disconnects_are_logged_once_per_interval(sock_path: str) -> None:
+    server, _ = make_server(sock_path, max_errors=1, abuse_log_interval_s=3600.0)
+
+    async def body() -> None:
+        with structlog.testing.capture_logs() as logs:
+            for _ in range(5):
+                client = await Client.connect(sock_path)
+                await client.send_raw(b"junk\n")
+                assert await client.closed_by_server()
+        info = [e for e in logs if e["event"] == "control.disconnect" and e["log_level"] == "info"]
+        debug = [e for e in logs if e["event"] == "control.disconnect" and e["log_level"] == "debug"]
+        assert (len(info), len(debug)) == (1, 4)
+        assert server.stats()["disconnect_errors"] == 5
+
+    await served(server, body)
+
+
+@run_async
 async def test_refusals_are_logged_with_their_message(sock_path: str) -> None:
     server, _ = make_server(sock_path)
 

@@ -1,0 +1,298 @@
+"""The `avisd sim` runner: the real daemon stack (loop, supervisor, interlock, controller) over hal.sim.
+
+Rules:
+- Each trial builds a fresh simulated HAL (seeded by --seed and the trial index), a fresh Daemon and a
+  fresh clock: VirtualClock by default (as fast as the physics allows), WallClock with --realtime.
+- The daemon is exactly the service's: same tick, same interlock; the controller is started by
+  `autostart` unless a control socket is given, in which case the operator starts it (avisctl start).
+- The runner reads ground truth from `Hal.world` (the SimWorld) in an observer and in stop_when; the
+  daemon's logic never sees it. A trial ends on `SimWorld.check_outcome()`, or on FAULT ("fault").
+- Transitions come from the controller's trace: "mose.om" leaving 1 starts one, coming back to 1 ends
+  it (success = both feet attached again and no fault by then).
+- Output: a human summary, or with --json exactly one JSON object on stdout (logs go to stderr).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import structlog
+
+from avisd.clock import VirtualClock, WallClock
+from avisd.config import Config
+from avisd.daemon import ControllerPort, Daemon, IAMNCController
+from avisd.records import TickRecord
+from avisd.sdnotify import Notifier
+from hal.ports import Hal
+
+# OM -> the kind of transition the SISN it enables handles (neural.md 3.2 and 3.5).
+TRANSITION_KINDS: dict[int, str] = {
+    2: "bend_90_to_135",
+    3: "bend_0_to_90",
+    4: "bend_minus90_to_0",
+    5: "obstacle",
+}
+
+HalBuilder = Callable[[Config, Callable[[], float], Any, int, int], Hal]
+
+
+@dataclass
+class TransitionTracker:
+    """Finds transitions in a stream of (t_s, om, both_attached) samples."""
+
+    transitions: list[dict[str, Any]] = field(default_factory=list)
+    _open: dict[str, Any] | None = None
+
+    def add(self, t_s: float, om: int | None, both_attached: bool) -> None:
+        if om is None:
+            return
+        if self._open is None:
+            if om != 1:
+                self._open = {
+                    "kind": TRANSITION_KINDS.get(om, f"om{om}"),
+                    "om": om,
+                    "start_s": round(t_s, 4),
+                    "end_s": None,
+                    "success": False,
+                }
+        elif om == 1:
+            self._open["end_s"] = round(t_s, 4)
+            self._open["success"] = bool(both_attached)
+            self.transitions.append(self._open)
+            self._open = None
+
+    def finish(self, t_s: float) -> list[dict[str, Any]]:
+        """Close a transition still open at the end of the trial (as a failure)."""
+        if self._open is not None:
+            self._open["end_s"] = round(t_s, 4)
+            self._open["success"] = False
+            self.transitions.append(self._open)
+            self._open = None
+        return self.transitions
+
+
+@dataclass
+class TrialWatch:
+    """The runner's observer: ground truth and trace bookkeeping for one trial."""
+
+    world: Any
+    min_attached_feet: int = 2
+    ticks: int = 0
+    tracker: TransitionTracker = field(default_factory=TransitionTracker)
+    outcome: tuple[str, str] | None = None
+
+    def __call__(self, rec: TickRecord) -> None:
+        self.ticks += 1
+        attached = self.world.feet_attached()
+        self.min_attached_feet = min(self.min_attached_feet, int(sum(attached)))
+        om = None
+        if rec.trace is not None and "mose.om" in rec.trace.names:
+            om = round(rec.trace["mose.om"])
+        self.tracker.add(float(self.world.sim_time_s), om, all(attached))
+        if rec.mode == "FAULT" and self.outcome is None:
+            self.outcome = ("fault", "")
+        elif self.outcome is None:
+            self.outcome = self.world.check_outcome()
+
+    def done(self, rec: TickRecord) -> bool:
+        return self.outcome is not None
+
+
+def sim_hal(config: Config, clock: Callable[[], float], scenario: Any, seed: int, trial: int) -> Hal:
+    """The simulated HAL for one trial (hal.sim, stream C)."""
+    from hal.sim import make_sim_hal
+
+    return make_sim_hal(
+        scenario, seed=seed, trial=trial, clock=clock, settings=config.sim, joints=config.joints
+    )
+
+
+def emulated_hal(config: Config, clock: Callable[[], float], scenario: Any, seed: int, trial: int) -> Hal:
+    """The real drivers over pty device emulators backed by the simulated world (stream E)."""
+    import importlib
+
+    try:
+        module: Any = importlib.import_module("hal.emulated")
+    except ImportError as exc:
+        raise SimRunError(f"--devices emulated is not available yet: {exc}") from None
+    builder = getattr(module, "make_emulated_sim_hal", None)
+    if builder is None:
+        raise SimRunError(
+            "--devices emulated is not available yet: hal.emulated has no make_emulated_sim_hal"
+        )
+    return builder(scenario, seed=seed, trial=trial, clock=clock, config=config)
+
+
+class SimRunError(RuntimeError):
+    """A sim run cannot start (bad option, missing back end); one line for the user."""
+
+
+@dataclass
+class SimOptions:
+    scenario: Any
+    scenario_name: str
+    trials: int = 1
+    seed: int = 0
+    realtime: bool = False
+    socket_path: str | None = None
+    record: str | None = None
+    max_sim_s: float | None = None  # safety cap on simulated time per trial (None: the scenario decides)
+
+
+def record_path(base: str, trial: int, trials: int) -> Path:
+    p = Path(base)
+    if trials <= 1:
+        return p
+    return p.with_name(f"{p.stem}-trial{trial}{p.suffix or '.npy'}")
+
+
+async def run_trial(
+    config: Config,
+    opts: SimOptions,
+    trial: int,
+    *,
+    controller: ControllerPort | None,
+    build_hal: HalBuilder = sim_hal,
+    observers: Sequence[Callable[[TickRecord], None]] = (),
+) -> dict[str, Any]:
+    clock = WallClock() if opts.realtime else VirtualClock()
+    hal = build_hal(config, clock.now, opts.scenario, opts.seed, trial)
+    world: Any = hal.world
+    if world is None:
+        raise SimRunError("the HAL has no world: ground truth is needed to judge a trial")
+    watch = TrialWatch(world)
+    recorder = _recorder(opts, trial, world)
+    all_observers: list[Callable[[TickRecord], None]] = [watch, *observers]
+    if recorder is not None:
+        all_observers.append(recorder)
+    period_s = config.loop.period_s
+    bus_deadline_s = max(config.dynamixel.deadline_s, period_s) if opts.realtime else None
+    daemon = Daemon(
+        config,
+        hal,
+        clock,
+        observers=all_observers,
+        autostart=opts.socket_path is None,
+        controller=controller,
+        notifier=Notifier(environ={}),
+        socket_path=opts.socket_path,
+        bus_deadline_s=bus_deadline_s,
+    )
+    t0_s = clock.now()
+    max_ticks = None if opts.max_sim_s is None else max(1, int(opts.max_sim_s / period_s))
+    try:
+        await daemon.open()
+        await daemon.run(max_ticks=max_ticks, stop_when=watch.done)
+    finally:
+        await daemon.close()
+        if recorder is not None:
+            recorder.close()
+    outcome, reason = watch.outcome or ("time_limit", f"stopped after {clock.now() - t0_s:.1f} s")
+    if outcome == "fault":
+        reason = daemon.status()["reason"]
+    sim_time_s = float(world.sim_time_s)
+    return {
+        "seed": opts.seed,
+        "trial": trial,
+        "success": outcome == "reached_goal",
+        "outcome": outcome,
+        "reason": reason,
+        "sim_time_s": round(sim_time_s, 4),
+        "distance_mm": round(float(world.distance_mm()), 2),
+        "min_attached_feet": watch.min_attached_feet,
+        "interlock_refusals": daemon.interlock_refusals,
+        "transitions": watch.tracker.finish(sim_time_s),
+        "ticks": watch.ticks,
+        "loop": daemon.status()["loop"],
+    }
+
+
+def _recorder(opts: SimOptions, trial: int, world: Any) -> Any:
+    if opts.record is None:
+        return None
+    from avisd.telemetry import Recorder
+
+    path = record_path(opts.record, trial, opts.trials)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"scenario": opts.scenario_name, "seed": opts.seed, "trial": trial, "realtime": opts.realtime}
+    extra = getattr(world, "telemetry_extra", None)
+    return Recorder(
+        path,
+        meta=meta,
+        extra=extra if callable(extra) else None,
+        on_full="drop" if opts.realtime else "flush",
+    )
+
+
+async def run_trials(
+    config: Config,
+    opts: SimOptions,
+    *,
+    controller: ControllerPort | None = None,
+    build_hal: HalBuilder = sim_hal,
+    on_trial: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Run every trial; returns the issue-3 JSON object."""
+    if controller is None:
+        controller = IAMNCController(config.controller)  # loaded once, shared: the daemon holds the state
+    wall0_s = time.perf_counter()
+    trials = []
+    for i in range(opts.trials):
+        result = await run_trial(config, opts, i, controller=controller, build_hal=build_hal)
+        trials.append(result)
+        if on_trial is not None:
+            on_trial(result)
+    wall_s = time.perf_counter() - wall0_s
+    ok = sum(1 for t in trials if t["success"])
+    return {
+        "scenario": opts.scenario_name,
+        "success_rate": ok / len(trials) if trials else 0.0,
+        "wall_time_s": round(wall_s, 3),
+        "trials": trials,
+    }
+
+
+def sim_config(config: Config) -> Config:
+    """The config with [hal] kind = "sim" (what `avisd sim` runs, whatever the file says)."""
+    return dataclasses.replace(config, hal=dataclasses.replace(config.hal, kind="sim"))
+
+
+def format_summary(result: dict[str, Any]) -> str:
+    trials = result["trials"]
+    ok = sum(1 for t in trials if t["success"])
+    lines = [
+        f"scenario {result['scenario']}: {ok}/{len(trials)} trials reached the goal "
+        f"({100 * result['success_rate']:.0f} %), wall time {result['wall_time_s']:.1f} s"
+    ]
+    for t in trials:
+        speed = t["sim_time_s"] / result["wall_time_s"] * len(trials) if result["wall_time_s"] > 0 else 0.0
+        lines.append(
+            f"  trial {t['trial']} (seed {t['seed']}): {t['outcome']}: {t['reason']}; "
+            f"{t['sim_time_s']:.1f} s simulated (~{speed:.0f}x real time), {t['distance_mm']:.0f} mm, "
+            f"min attached feet {t['min_attached_feet']}, interlock refusals {t['interlock_refusals']}"
+        )
+        for tr in t["transitions"]:
+            lines.append(
+                f"    transition {tr['kind']} (OM {tr['om']}) {tr['start_s']:.1f}-{tr['end_s']:.1f} s: "
+                f"{'ok' if tr['success'] else 'FAILED'}"
+            )
+        loop = t["loop"]
+        lines.append(
+            f"    loop: {loop['ticks']} ticks, {loop['overruns']} overruns, "
+            f"p99 lateness {loop['lateness']['p99_ms']:.2f} ms"
+        )
+    return "\n".join(lines)
+
+
+def log() -> Any:
+    return structlog.get_logger("avisd.sim")
+
+
+def run_sync(config: Config, opts: SimOptions, **kw: Any) -> dict[str, Any]:
+    return asyncio.run(run_trials(config, opts, **kw))

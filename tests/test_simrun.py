@@ -1,0 +1,162 @@
+"""The `avisd sim` runner: transitions from the trace, the JSON schema, exit codes; one short real sim run."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from avisd.cli import main
+from avisd.config import Config
+from avisd.simrun import SimOptions, TransitionTracker, run_trials, sim_config
+from hal.ports import Hal
+from tests.conftest import run
+from tests.fakes import FakeController, make_fake_hal
+
+HAS_SIM = importlib.util.find_spec("mujoco") is not None
+
+TRIAL_KEYS = {
+    "seed",
+    "success",
+    "outcome",
+    "reason",
+    "sim_time_s",
+    "distance_mm",
+    "min_attached_feet",
+    "interlock_refusals",
+    "transitions",
+}
+
+
+class FakeWorld:
+    """Ground truth that reaches the goal after `goal_s` of clock time."""
+
+    def __init__(self, clock: Callable[[], float], goal_s: float, outcome: str = "reached_goal") -> None:
+        self.clock = clock
+        self.t0_s = clock()
+        self.goal_s = goal_s
+        self.result = outcome
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.clock() - self.t0_s
+
+    def distance_mm(self) -> float:
+        return 10.0 * self.sim_time_s
+
+    def feet_attached(self) -> tuple[bool, bool]:
+        return (True, True)
+
+    def check_outcome(self) -> tuple[str, str] | None:
+        if self.sim_time_s >= self.goal_s:
+            return (self.result, f"scripted {self.result}")
+        return None
+
+
+def fake_builder(goal_s: float, outcome: str = "reached_goal") -> Any:
+    def build(config: Config, clock: Callable[[], float], scenario: Any, seed: int, trial: int) -> Hal:
+        hal = make_fake_hal(clock).as_hal()
+        hal.world = FakeWorld(clock, goal_s, outcome)
+        return hal
+
+    return build
+
+
+def test_transition_is_om_leaving_1_and_coming_back() -> None:
+    tr = TransitionTracker()
+    for t, om in [(0.0, 1), (1.0, 1), (2.0, 5), (3.0, 5), (4.0, 1), (5.0, 1)]:
+        tr.add(t, om, True)
+    assert tr.finish(6.0) == [{"kind": "obstacle", "om": 5, "start_s": 2.0, "end_s": 4.0, "success": True}]
+
+
+def test_om_changes_within_a_transition_stay_one_transition() -> None:
+    tr = TransitionTracker()
+    for t, om in [(0.0, 1), (1.0, 3), (2.0, 5), (3.0, 1)]:
+        tr.add(t, om, True)
+    assert [(x["om"], x["start_s"], x["end_s"]) for x in tr.finish(4.0)] == [(3, 1.0, 3.0)]
+
+
+def test_transition_open_at_the_end_is_a_failure() -> None:
+    tr = TransitionTracker()
+    tr.add(0.0, 1, True)
+    tr.add(1.0, 2, True)
+    assert tr.finish(9.0) == [
+        {"kind": "bend_90_to_135", "om": 2, "start_s": 1.0, "end_s": 9.0, "success": False}
+    ]
+
+
+def test_transition_ending_with_a_foot_detached_is_a_failure() -> None:
+    tr = TransitionTracker()
+    tr.add(0.0, 4, True)
+    tr.add(1.0, 1, False)
+    assert tr.finish(2.0)[0]["success"] is False
+
+
+def test_runner_result_has_the_issue_3_schema() -> None:
+    opts = SimOptions(scenario=None, scenario_name="fake", trials=2, seed=7)
+    result = run(
+        run_trials(
+            sim_config(Config()), opts, controller=FakeController(offset_rad=0.0), build_hal=fake_builder(1.0)
+        )
+    )
+    assert set(result) == {"scenario", "success_rate", "wall_time_s", "trials"}
+    assert result["scenario"] == "fake"
+    assert result["success_rate"] == 1.0
+    assert [t["trial"] for t in result["trials"]] == [0, 1]
+    for t in result["trials"]:
+        assert set(t) >= TRIAL_KEYS
+        assert t["seed"] == 7
+        assert t["outcome"] == "reached_goal"
+        assert t["sim_time_s"] == pytest.approx(1.0, abs=0.05)
+        assert t["min_attached_feet"] == 2
+    json.dumps(result)  # JSON-serialisable as is
+
+
+def test_runner_reports_a_failed_outcome() -> None:
+    opts = SimOptions(scenario=None, scenario_name="fake", trials=1)
+    result = run(
+        run_trials(
+            sim_config(Config()),
+            opts,
+            controller=FakeController(offset_rad=0.0),
+            build_hal=fake_builder(0.5, "fell"),
+        )
+    )
+    assert result["success_rate"] == 0.0
+    assert result["trials"][0]["outcome"] == "fell"
+    assert not result["trials"][0]["success"]
+
+
+def test_runner_ends_a_trial_on_fault() -> None:
+    opts = SimOptions(scenario=None, scenario_name="fake", trials=1)
+    result = run(
+        run_trials(
+            sim_config(Config()), opts, controller=FakeController(raise_at=3), build_hal=fake_builder(100.0)
+        )
+    )
+    trial = result["trials"][0]
+    assert trial["outcome"] == "fault"
+    assert "scripted controller failure" in trial["reason"]
+    assert trial["sim_time_s"] < 1.0
+
+
+@pytest.mark.skipif(not HAS_SIM, reason="needs the sim extra (mujoco)")
+def test_sim_json_prints_exactly_one_object(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["sim", "straight", "--json", "--max-sim-s", "1.0"])
+    out = capsys.readouterr().out
+    result = json.loads(out)  # one object, nothing else on stdout
+    assert out.count("\n") == 1
+    assert result["scenario"] == "straight"
+    assert result["trials"][0]["outcome"] == "time_limit"
+    assert result["trials"][0]["min_attached_feet"] >= 1
+    assert code == 1  # not every trial reached the goal
+
+
+@pytest.mark.skipif(not HAS_SIM, reason="needs the sim extra (mujoco)")
+def test_sim_unknown_scenario_is_one_line_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "no-such-pipe", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no-such-pipe" in err

@@ -6,8 +6,10 @@ Rules:
 - Update order inside a tick: MoSe (OM[t] from the filtered IR and the SISN reset states at t-1), LoCo
   (SPN, CPG, VRN, IK, AN), IPN, SISN (enabled by OM[t]), AUN (AU0 reads the SISN states at t, the other
   layers their predecessor at t-1, eq. 1), MN selection (LoCo when OM = 1, else the AU4 gates).
-- Magnets: the MN layer never commands both feet off and releases a foot only after the other foot was
-  commanded on in the previous tick (so every switch has at least one tick of double support).
+- Magnets: the MN layer never commands both feet off and releases a foot only when the other foot was
+  commanded on in the previous tick AND its inductive sensor reports steel (so every switch has double
+  support, and a foot that did not land is never relied on). In OM 1 the CPG waits in the double-support
+  window until that holds (touch-down wait), pressing the landed foot down.
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 
@@ -41,6 +43,7 @@ class State:
     o1: float  # CPG
     o2: float
     an: float  # AN neuron (M3)
+    td: float  # touch-down neuron: + presses the front foot down, - the hind foot (m)
     blend: float  # start-up blend 0 -> 1
     start_rad: FloatArray  # adopted pose at start-up
     lp3: float  # IPN input filters of IR3/IR4 (mm)
@@ -75,6 +78,7 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
         o1=params.loco.cpg_amp,
         o2=0.0,
         an=0.0,
+        td=0.0,
         blend=0.0,
         start_rad=q.copy(),
         lp3=none,
@@ -133,18 +137,39 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # ---------------------------------------------------------------- LoCo
     speed = state.speed + s.spn_speed_gain * ((s.sp_crawl if om == 1 else 0.0) - state.speed)
     roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
+    st0, st1 = obs.steel.tolist()
+    f0, h0 = state.em
+    front_holds, hind_holds = f0 and st0 > 0.5, h0 and st1 > 0.5
     o1, o2 = cpg_step(state.o1, state.o2, lp.cpg_w11, lp.cpg_w12)
+    fr, hr = magnets(o2 / lp.cpg_amp, s.em_overlap)
+    td = state.td
+    # Touch-down wait: the CPG does not leave a double-support window until the foot that just landed
+    # holds on steel (IND), and the touch-down neuron presses that foot down meanwhile.
+    if om == 1 and not fr and not hind_holds:
+        o1, o2, td = state.o1, state.o2, max(-s.touchdown_max_m, td - s.touchdown_rate_m)
+    elif om == 1 and not hr and not front_holds:
+        o1, o2, td = state.o1, state.o2, min(s.touchdown_max_m, td + s.touchdown_rate_m)
+    else:
+        td = td * s.touchdown_decay
     x1, x2 = o1 / lp.cpg_amp, o2 / lp.cpg_amp
     v = vrn(x1, speed)
-    dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, speed / s.sp_crawl if s.sp_crawl > 0 else 0.0)
+    dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, speed / s.sp_crawl if s.sp_crawl > 0 else 0.0) - td
     m1, m2, m4 = ik(lp.d0_m + s.stride_gain_m * v, dz, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
-    an = s.an_leak * state.an - s.an_gain * deadband(roll, s.spn_roll_deadband_rad)
+    # AN: one leaky-integrator neuron on the filtered roll. Its output c steers a crab step: the yaw joints
+    # M0/M5 swing the free foot sideways toward the pipe crown within each CPG cycle (phase u, 0 when
+    # contracted, 1 when extended; M0 <= 0 and M5 >= 0 by their limits, so the direction picks the phase).
+    # M3 gets the proportional balance term of sim.md (2), m3_gain * roll (0 = off).
+    roll_db = deadband(roll, s.spn_roll_deadband_rad)
+    an = s.an_leak * state.an + s.an_gain * roll_db
     an = max(-s.an_limit_rad, min(s.an_limit_rad, an))
+    u = 0.5 * (x1 + 1.0)
+    yaw = -an * (1.0 - u) if an > 0.0 else an * u  # M0; M5 = -M0 keeps the front foot along the pipe
+    bump = swing_lift(x2, s.em_overlap, 1.0)  # +0..1 while the front swings, -0..1 while the hind swings
+    m3 = max(-s.m3_limit_rad, min(s.m3_limit_rad, s.m3_gain * roll_db * bump))
     blend = min(1.0, state.blend + 1.0 / s.start_blend_ticks)
     home = lp.home
 
     # ---------------------------------------------------------------- IPN
-    st0, st1 = obs.steel.tolist()
     db = s.ipn_deriv_deadband_mm
     fb = np.array([*ir, 1.0 - st0, 1.0 - st1, _sign_db(lp3 - state.lp3, db), _sign_db(lp4 - state.lp4, db)])
     ipn = params.ipn_scale * ((params.ipn_w @ fb + params.ipn_nu) > 0.0)
@@ -166,9 +191,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     au_prev = state.au
     busy = 1.0 if au_prev[:, ap.au2_motor].any() else 0.0
     s_prev = state.sisn_s
-    a = sp.lam * src[sp.trig_idx] + sp.beta * s_prev[sp.prev_idx] + sp.gamma * s_prev - sp.zeta
-    if busy:
-        a = a - sp.kappa * sp.wait
+    trig = src[sp.trig_idx]
+    if busy:  # presynaptic inhibition of the internal trigger synapses while a reflex still drives
+        trig = trig * sp.not_wait
+    a = sp.lam * trig + sp.beta * s_prev[sp.prev_idx] + sp.gamma * s_prev - sp.zeta
     s_new = ((a - sp.eta * (a[sp.next_idx] > 0.0)) > 0.0).astype(np.float64)
     o_new = state.sisn_o + sp.alpha * (s_new - state.sisn_o)
 
@@ -195,7 +221,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     if om == 1:
         b = blend
         st = state.start_rad.tolist()
-        loco_q = (home[0], m1, m2, an, m4, home[5])
+        loco_q = (home[0] + yaw, m1, m2, home[3] + m3, m4, home[5] - yaw)
         q = np.array([(1.0 - b) * st[i] + b * loco_q[i] for i in range(6)])
         f_req, h_req = magnets(x2, s.em_overlap)
     else:
@@ -203,10 +229,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         q = g4[0, :6] - g4[1, :6]
         f_req, h_req = bool(g4[0, 6] > 0.5), bool(g4[0, 7] > 0.5)
     q = np.minimum(np.maximum(q, params.joint_min), params.joint_max)
-    f0, h0 = state.em
     if not f_req and not h_req:
         f_req, h_req = f0, h0
-    em = (f_req or not h0, h_req or not f0)
+    em = (f_req or not hind_holds, h_req or not front_holds)
 
     # ---------------------------------------------------------------- Trace
     stidx = [-1.0, -1.0, -1.0, -1.0]
@@ -236,6 +261,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         o1=o1,
         o2=o2,
         an=an,
+        td=td,
         blend=blend,
         start_rad=state.start_rad,
         lp3=lp3,

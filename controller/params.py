@@ -64,6 +64,7 @@ class SISNParams:
     trig_idx: IntArray  # index into src = [outputs (57), ipn (6), enable (4)]
     lam: FloatArray
     wait: FloatArray  # 1.0 where the motion-wait inhibition applies
+    not_wait: FloatArray  # 1 - wait
     alpha: FloatArray
     prev_idx: IntArray
     next_idx: IntArray
@@ -74,7 +75,6 @@ class SISNParams:
     eta: float
     gamma: float
     zeta: float
-    kappa: float
     enable_scale: float
     state_names: tuple[str, ...]  # "sisn0.s12: lower the front foot, align by IR contact search"
     actions: tuple[tuple[int, ...], ...]  # AU0 units driven by each flat state (W_B rows)
@@ -261,7 +261,6 @@ def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
         "lambda_internal",
         "lambda_external",
         "alpha",
-        "kappa",
         "enable_scale",
     )
     f.no_extra(c, ckeys, "constants")
@@ -343,6 +342,7 @@ def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
         trig_idx=np.array(trig, dtype=np.intp),
         lam=np.array(lam),
         wait=np.array(wait),
+        not_wait=1.0 - np.array(wait),
         alpha=np.array(alpha),
         prev_idx=np.array(prev, dtype=np.intp),
         next_idx=np.array(nxt, dtype=np.intp),
@@ -353,7 +353,6 @@ def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
         eta=cv["eta"],
         gamma=cv["gamma"],
         zeta=cv["zeta"],
-        kappa=cv["kappa"],
         enable_scale=cv["enable_scale"],
         state_names=tuple(snames),
         actions=tuple(acts),

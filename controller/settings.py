@@ -118,20 +118,39 @@ class ControllerSettings:
         default=0.012, metadata=_m("peak lift of the free foot during its swing", "m", min=0.0, max=0.08)
     )
 
-    # --- AN (roll adaptation through M3, neural.md 6.7)
+    touchdown_rate_m: float = field(
+        default=0.0005,
+        metadata=_m("touch-down neuron: press-down per tick while waiting for steel", "m", min=0.0, max=0.01),
+    )
+    touchdown_max_m: float = field(
+        default=0.03, metadata=_m("touch-down neuron limit", "m", min=0.0, max=0.1)
+    )
+    touchdown_decay: float = field(
+        default=0.9, metadata=_m("touch-down neuron decay per tick once the foot holds", min=0.0, max=1.0)
+    )
+
+    # --- AN (roll adaptation, neural.md 6.7; sign calibrated in hal/sim: + roll = right side down)
     an_leak: float = field(default=0.995, metadata=_m("leak of the AN integrator neuron", min=0.0, max=1.0))
     an_gain: float = field(
-        default=0.03,
+        default=0.002,
         metadata=_m(
-            "AN integration gain per tick on filtered roll; sign calibrated in the sim", min=-1.0, max=1.0
+            "AN integration gain per tick on filtered roll (+: step toward the crown)", min=-1.0, max=1.0
         ),
     )
-    an_limit_rad: float = field(default=0.35, metadata=_m("AN output limit (M3)", "rad", min=0.0, max=1.0))
+    an_limit_rad: float = field(
+        default=0.03,
+        metadata=_m("AN output limit = largest crab yaw on M0/M5 per cycle", "rad", min=0.0, max=0.5),
+    )
+    m3_gain: float = field(
+        default=0.0,
+        metadata=_m("proportional M3 balance term per rad of filtered roll (0 = off)", min=-10.0, max=10.0),
+    )
+    m3_limit_rad: float = field(default=0.35, metadata=_m("M3 balance term limit", "rad", min=0.0, max=1.0))
 
     # --- IK geometry (matches hal/sim defaults; neural.md 5 and 6.15)
-    link1_m: float = field(default=0.18, metadata=_m("M1 axis to M2 axis", "m", min=0.05, max=0.5))
-    link2_m: float = field(default=0.18, metadata=_m("M2 axis to M4 axis", "m", min=0.05, max=0.5))
-    ankle_m: float = field(default=0.06, metadata=_m("sole to M1/M4 pitch axis", "m", min=0.0, max=0.2))
+    link1_m: float = field(default=0.24, metadata=_m("M1 axis to M2 axis", "m", min=0.05, max=0.5))
+    link2_m: float = field(default=0.24, metadata=_m("M2 axis to M4 axis", "m", min=0.05, max=0.5))
+    ankle_m: float = field(default=0.09, metadata=_m("sole to M1/M4 pitch axis", "m", min=0.0, max=0.2))
     # Joint-frame angle at which each pitch link is geometrically straight (neural.md 6.6: with these the
     # published home (-0.9, 1.54, -0.85) is a symmetric pose with both soles parallel).
     m1_offset_rad: float = field(

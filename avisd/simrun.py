@@ -221,11 +221,14 @@ def _recorder(opts: SimOptions, trial: int, world: Any) -> Any:
     path = record_path(opts.record, trial, opts.trials)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"scenario": opts.scenario_name, "seed": opts.seed, "trial": trial, "realtime": opts.realtime}
-    extra = getattr(world, "telemetry_extra", None)
+    from avisd import telemetry
+
+    hook = getattr(telemetry, "sim_pose_extra", None)
+    extra = hook(world) if callable(hook) and hasattr(world, "model") else None
     return Recorder(
         path,
         meta=meta,
-        extra=extra if callable(extra) else None,
+        extra=extra,
         on_full="drop" if opts.realtime else "flush",
     )
 

@@ -21,9 +21,11 @@ Rules:
 - Abuse costs a client its connection, never the loop: lines over max_line get an error, then a
   disconnect (the reader never buffers more than about 2 x max_line); non-UTF-8, non-JSON, non-object
   JSON and bad fields get an error reply, and max_errors of them a disconnect; a client idle for
-  idle_timeout_s with nothing pending is disconnected; clients beyond max_clients are told "busy" and
-  disconnected; a client that does not read its replies is disconnected once max_write_buffer bytes
-  are waiting; a handler that does not answer within request_timeout_s gets an internal error.
+  idle_timeout_s with nothing pending is disconnected; a client beyond max_clients evicts the
+  connection idle the longest (nothing pending), or, if every client has a request pending, is told
+  "busy" and disconnected; a client that does not read its replies is disconnected once
+  max_write_buffer bytes are waiting; a handler that does not answer within request_timeout_s gets an
+  internal error.
 - Nothing here raises into the event loop; nothing blocks it (no blocking I/O on the loop).
 - Every command is logged once (structlog "control.request") with the peer's SO_PEERCRED pid, uid and
   gid; status queries log at debug level because `avisctl status --watch` polls twice a second.
@@ -165,6 +167,7 @@ class _Connection:
     pending: int = 0  # requests received and not yet answered (queued or in the handler)
     errors: int = 0
     estops: int = 0  # estops from this client in the handler right now
+    last_active_s: float = field(default_factory=time.monotonic)  # last line received or reply sent
     idle: asyncio.Event = field(default_factory=asyncio.Event)
     task: asyncio.Task[None] | None = None
 
@@ -233,6 +236,7 @@ class ControlServer:
         self._stats: dict[str, int] = {
             "connections": 0,
             "rejected_clients": 0,
+            "evicted_idle": 0,
             "requests": 0,
             "estops": 0,
             "protocol_errors": 0,
@@ -402,6 +406,8 @@ class ControlServer:
             peer = read_peer_cred(writer.get_extra_info("socket"))
             self._next_conn += 1
             conn = _Connection(self._next_conn, reader, writer, peer, task=asyncio.current_task())
+            if not self._closed and len(self._conns) >= self._max_clients:
+                self._evict_idle()
             if self._closed or len(self._conns) >= self._max_clients:
                 self._stats["rejected_clients"] += 1
                 reason = "closing" if self._closed else f"busy: at most {self._max_clients} clients"
@@ -419,6 +425,22 @@ class ControlServer:
             if conn is not None:
                 self._conns.discard(conn)
             await self._close_writer(writer)
+
+    def _evict_idle(self) -> None:
+        """Make room by closing the connection idle the longest (nothing pending), if there is one.
+
+        Without this, max_clients silent connections would lock the operator (and an estop) out until
+        the idle timeout; a newcomer is the youngest, so it is the last to be evicted.
+        """
+        idle = [c for c in self._conns if c.pending == 0]
+        if not idle:
+            return
+        victim = min(idle, key=lambda c: c.last_active_s)
+        self._conns.discard(victim)
+        self._stats["evicted_idle"] += 1
+        self._abuse_log("control.evicted", "idle the longest while the client limit was reached", victim.peer)
+        self._send(victim, error_reply(None, REFUSED, "closing: too many clients, idle connections go first"))
+        victim.writer.close()
 
     async def _serve(self, conn: _Connection) -> None:
         while True:
@@ -446,6 +468,7 @@ class ControlServer:
                 self._abuse_log("control.partial_line", f"{len(line)} bytes", conn.peer)
                 await self._finish_pending(conn)
                 return
+            conn.last_active_s = time.monotonic()
             self._on_line(conn, line)
             if conn.errors >= self._max_errors:
                 self._stats["disconnect_errors"] += 1
@@ -623,6 +646,7 @@ class ControlServer:
                     message.get("id"), INTERNAL_ERROR, f"internal error: unserialisable result: {exc}"
                 )
             )
+        conn.last_active_s = time.monotonic()
         try:
             writer.write(data)
         except (ConnectionError, OSError, RuntimeError):

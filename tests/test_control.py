@@ -557,25 +557,51 @@ async def test_good_client_is_served_while_abusers_are_connected(sock_path: str)
 
 
 @run_async
-async def test_clients_beyond_the_limit_are_told_busy_and_disconnected(sock_path: str) -> None:
+async def test_client_beyond_the_limit_evicts_the_longest_idle_connection(sock_path: str) -> None:
     server, _ = make_server(sock_path, max_clients=2)
 
     async def body() -> None:
+        oldest = await Client.connect(sock_path)
+        assert "result" in await oldest.call("status")
+        newer = await Client.connect(sock_path)
+        assert "result" in await newer.call("status")
+        operator = await Client.connect(sock_path)  # e.g. avisctl estop while two scripts sit idle
+        assert "result" in await operator.call("estop")
+        notice = await oldest.recv()
+        assert notice["error"]["code"] == REFUSED and "too many clients" in notice["error"]["message"]
+        assert await oldest.closed_by_server()
+        assert "result" in await newer.call("status")  # the others keep being served
+        assert server.stats()["evicted_idle"] == 1
+        await newer.close()
+        await operator.close()
+
+    await served(server, body)
+
+
+@run_async
+async def test_client_beyond_the_limit_is_told_busy_when_nobody_is_idle(sock_path: str) -> None:
+    server, handler = make_server(sock_path, max_clients=2)
+
+    async def body() -> None:
+        handler.gate.clear()
         first = await Client.connect(sock_path)
         second = await Client.connect(sock_path)
-        assert "result" in await first.call("status")  # both are registered by now
-        assert "result" in await second.call("status")
+        await first.send({"id": 1, "method": "start", "params": {"behave": "gate"}})
+        await second.send({"id": 2, "method": "status"})  # queued behind the gated start
+        await handler.wait_calls(1)
+        while server.stats()["queued"] < 1:
+            await asyncio.sleep(0.001)
         third = await Client.connect(sock_path)
         reply = await third.recv()
         assert reply["error"]["code"] == REFUSED
         assert "busy" in reply["error"]["message"]
         assert await third.closed_by_server()
-        assert "result" in await first.call("status")  # the connected ones keep being served
-        await second.close()
-        await first.close()
-        await asyncio.sleep(0.01)
-        await still_serves(sock_path)  # a slot is free again
+        handler.gate.set()
+        assert (await first.recv())["id"] == 1  # the connected ones keep being served
+        assert (await second.recv())["id"] == 2
         assert server.stats()["rejected_clients"] == 1
+        await first.close()
+        await second.close()
 
     await served(server, body)
 

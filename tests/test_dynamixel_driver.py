@@ -6,6 +6,7 @@ The driver and the emulator share one manual clock, so watchdog and status timin
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Iterator
 
 import numpy as np
@@ -32,6 +33,16 @@ def clock() -> ManualClock:
     return ManualClock()
 
 
+@pytest.fixture(autouse=True)
+def _short_gil_switch() -> Iterator[None]:
+    # The SDK busy-waits holding the GIL; the emulator thread answering it needs the GIL within the
+    # SDK's few-ms timeout, so hand the GIL over more often than the 5 ms default (test process only).
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(0.0001)
+    yield
+    sys.setswitchinterval(old)
+
+
 @pytest.fixture
 def emulator(clock: ManualClock) -> Iterator[DynamixelEmulator]:
     emu = DynamixelEmulator(clock=clock).start()
@@ -39,8 +50,16 @@ def emulator(clock: ManualClock) -> Iterator[DynamixelEmulator]:
     emu.stop()
 
 
-def make_bus(emulator: DynamixelEmulator, clock: ManualClock, joints=DEFAULT_JOINTS, **kw) -> DynamixelServoBus:
-    return DynamixelServoBus(DynamixelSettings(port=emulator.path, **kw), joints, clock)
+# The SDK's reply timeout is 2 * latency + 2 ms; 4 ms of latency keeps a loaded 2-core CI machine from
+# timing out replies the emulator thread is merely slow to send (1 ms is what the U2D2 runs with).
+TEST_LATENCY_MS = 4
+
+
+def make_bus(
+    emulator: DynamixelEmulator, clock: ManualClock, joints=DEFAULT_JOINTS, **kw
+) -> DynamixelServoBus:
+    settings = DynamixelSettings(port=emulator.path, latency_timer_ms=TEST_LATENCY_MS, **kw)
+    return DynamixelServoBus(settings, joints, clock)
 
 
 @pytest.fixture
@@ -51,8 +70,10 @@ def bus(emulator: DynamixelEmulator, clock: ManualClock) -> Iterator[DynamixelSe
     b.close()
 
 
-def goal_writes(emulator: DynamixelEmulator, dxl_id: int) -> list[int]:
-    return [i for i, (w_id, addr, _) in enumerate(emulator.writes) if w_id == dxl_id and addr == 116]
+def make_bus_at(port: str, clock: ManualClock) -> DynamixelServoBus:
+    return DynamixelServoBus(
+        DynamixelSettings(port=port, latency_timer_ms=TEST_LATENCY_MS), DEFAULT_JOINTS, clock
+    )
 
 
 def test_open_returns_the_pose_the_servos_are_in(emulator, clock):
@@ -136,7 +157,7 @@ def test_eeprom_check_flags_a_baud_rate_item_that_differs():
 
 
 def test_open_refuses_a_port_that_does_not_exist(clock, tmp_path):
-    bus = DynamixelServoBus(DynamixelSettings(port=str(tmp_path / "nope")), DEFAULT_JOINTS, clock)
+    bus = make_bus_at(str(tmp_path / "nope"), clock)
     with pytest.raises(DeviceMissing, match="cannot be opened"):
         bus.open()
 
@@ -201,12 +222,14 @@ def test_write_goals_refuses_a_non_finite_goal(bus):
 
 def test_servos_move_toward_written_goals(bus, emulator, clock):
     bus.write_goals(np.array([-0.5, -0.5, 1.0, 0.5, -0.5, 0.5]))
+    emulator.wait_idle()  # the sync write has no reply: let the emulator apply it before time moves
     clock.t_s += 2.0  # profile velocity 2 rad/s: every joint is there
     np.testing.assert_allclose(bus.read().position_rad, [-0.5, -0.5, 1.0, 0.5, -0.5, 0.5], atol=0.01)
 
 
 def test_hold_sets_goal_to_present(bus, emulator, clock):
     bus.write_goals(np.array([-1.0, -0.5, 1.0, 1.0, -0.5, 1.0]))
+    emulator.wait_idle()
     clock.t_s += 0.1
     emulator.wait_idle()
     bus.hold()

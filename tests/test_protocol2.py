@@ -1,4 +1,4 @@
-"""Protocol 2.0 codec against the ROBOTIS eManual example packets (hardware.md 2.1), not against our driver."""
+"""Protocol 2.0 codec against the ROBOTIS eManual example packets (hardware.md 2.1), not our driver."""
 
 from __future__ import annotations
 

@@ -20,7 +20,9 @@ def register(subparsers: Any) -> None:
     sub = p.add_subparsers(dest="device", metavar="DEVICE", required=True)
     dxl = sub.add_parser("dynamixel", help="six emulated X-series servos (ids and EEPROM from the config)")
     dxl.add_argument("--link", required=True, help="symlink to create for the pty, e.g. /tmp/avis-dxl")
-    dxl.add_argument("--config", default=None, help="config file for joints and [dynamixel] (default: defaults)")
+    dxl.add_argument(
+        "--config", default=None, help="config file for joints and [dynamixel] (default: defaults)"
+    )
     dxl.add_argument("--no-fast-sync-read", action="store_true", help="behave like firmware without 0x8A")
     dxl.set_defaults(func=_dynamixel)
     sb = sub.add_parser("sensorboard", help="the Arduino sensor board streaming frames")

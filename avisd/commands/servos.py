@@ -21,13 +21,21 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("servos", help="check or provision the servos' EEPROM against the config")
     sub = p.add_subparsers(dest="servos_command", metavar="ACTION", required=True)
     check = sub.add_parser("check", help="read every servo's EEPROM and list what differs (read-only)")
-    check.add_argument("--config", default=config.DEFAULT_CONFIG_PATH, help="config file (default %(default)s)")
+    check.add_argument(
+        "--config", default=config.DEFAULT_CONFIG_PATH, help="config file (default %(default)s)"
+    )
     check.add_argument("--baud", type=int, default=None, help="talk at this baud instead of [dynamixel] baud")
     check.set_defaults(func=_check)
     prov = sub.add_parser("provision", help="write the EEPROM the config expects (asks first; torque OFF)")
-    prov.add_argument("--config", default=config.DEFAULT_CONFIG_PATH, help="config file (default %(default)s)")
-    prov.add_argument("--from-baud", type=int, default=None,
-                      help="the servos' current baud (factory default 57600) if not [dynamixel] baud")
+    prov.add_argument(
+        "--config", default=config.DEFAULT_CONFIG_PATH, help="config file (default %(default)s)"
+    )
+    prov.add_argument(
+        "--from-baud",
+        type=int,
+        default=None,
+        help="the servos' current baud (factory default 57600) if not [dynamixel] baud",
+    )
     prov.add_argument("--yes", action="store_true", help="do not ask (scripts on the bench)")
     prov.set_defaults(func=_provision)
 

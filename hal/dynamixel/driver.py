@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import termios
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -551,7 +552,7 @@ class DynamixelServoBus:
         """Call the SDK; a vanished port (USB unplugged) becomes DeviceMissing."""
         try:
             out = fn(*args)
-        except (serial.SerialException, OSError) as exc:
+        except (serial.SerialException, OSError, termios.error) as exc:
             self._counters["port_lost"] += 1
             raise DeviceMissing(f"dynamixel.port: {self._settings.port} lost: {exc}") from exc
         finally:

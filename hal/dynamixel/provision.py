@@ -37,9 +37,11 @@ class CheckReport:
         return not (self.missing or self.wrong_model or self.differences)
 
     def lines(self) -> list[str]:
-        return [f"missing: {m}" for m in self.missing] + [f"model: {m}" for m in self.wrong_model] + [
-            f"differs: {d}" for d in self.differences
-        ]
+        return (
+            [f"missing: {m}" for m in self.missing]
+            + [f"model: {m}" for m in self.wrong_model]
+            + [f"differs: {d}" for d in self.differences]
+        )
 
 
 class _Bus:
@@ -63,16 +65,20 @@ class _Bus:
     def read(self, dxl_id: int, address: int, length: int) -> bytes:
         data, result, err = self.ph.readTxRx(self.port, dxl_id, address, length)
         if result != dynamixel_sdk.COMM_SUCCESS or err & 0x7F:
-            raise CommError(f"read id {dxl_id} @{address}: {self.ph.getTxRxResult(result)} "
-                            f"{self.ph.getRxPacketError(err)}")
+            raise CommError(
+                f"read id {dxl_id} @{address}: {self.ph.getTxRxResult(result)} "
+                f"{self.ph.getRxPacketError(err)}"
+            )
         return bytes(data)
 
     def write(self, dxl_id: int, item: ct.Item, value: int) -> None:
         data = list(ct.unsigned(value, item.size).to_bytes(item.size, "little"))
         result, err = self.ph.writeTxRx(self.port, dxl_id, item.address, item.size, data)
         if result != dynamixel_sdk.COMM_SUCCESS or err & 0x7F:
-            raise CommError(f"write {item.name} = {value} to id {dxl_id}: {self.ph.getTxRxResult(result)} "
-                            f"{self.ph.getRxPacketError(err)}")
+            raise CommError(
+                f"write {item.name} = {value} to id {dxl_id}: {self.ph.getTxRxResult(result)} "
+                f"{self.ph.getRxPacketError(err)}"
+            )
 
     def close(self) -> None:
         self.port.closePort()
@@ -109,8 +115,10 @@ def plan_text(report: CheckReport) -> str:
         by_joint.setdefault(d.joint, []).append(d)
     lines = ["EEPROM changes (torque goes OFF on these servos: the joints go limp):"]
     for joint, diffs in by_joint.items():
-        lines.append(f"  {joint} (id {diffs[0].dxl_id}): "
-                     + ", ".join(f"{d.item.name} {d.actual_raw} -> {d.expected_raw}" for d in diffs))
+        lines.append(
+            f"  {joint} (id {diffs[0].dxl_id}): "
+            + ", ".join(f"{d.item.name} {d.actual_raw} -> {d.expected_raw}" for d in diffs)
+        )
     return "\n".join(lines)
 
 

@@ -384,7 +384,8 @@ class DynamixelEmulator:
     # ---- semantics ----
 
     def _answers(self, s: EmulatedServo) -> bool:
-        return not s.missing and self._clock() >= s.reboot_until_s
+        # Reboot time is bus time (real), not plant time: a manual plant clock must not freeze a reboot.
+        return not s.missing and time.monotonic() >= s.reboot_until_s
 
     def _check_watchdogs(self, now: float) -> None:
         gap = now - self._last_rx_s
@@ -418,7 +419,9 @@ class DynamixelEmulator:
         line_baud = self._line_baud()
         if line_baud is not None:
             # A servo hears only packets at its own Baud Rate (8); at another rate it sees noise.
-            listening = [s for s in self.servos.values() if ct.BAUD_CODES.get(line_baud) == s.get(ct.BAUD_RATE)]
+            listening = [
+                s for s in self.servos.values() if ct.BAUD_CODES.get(line_baud) == s.get(ct.BAUD_RATE)
+            ]
             if len(listening) != len(self.servos):
                 saved = self.servos
                 self.servos = {s.dxl_id: s for s in listening}
@@ -467,7 +470,7 @@ class DynamixelEmulator:
             self._reply(master, s, 0)
             s.reset_ram()
             s.position_f = float(s.get(ct.PRESENT_POSITION))
-            s.reboot_until_s = self._clock() + self.reboot_time_s
+            s.reboot_until_s = time.monotonic() + self.reboot_time_s
         else:
             self._reply(master, s, p2.ERR_INSTRUCTION)
 

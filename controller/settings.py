@@ -9,7 +9,8 @@ Rules:
   IR0/IR1/IR2) whose thresholds are data here; a raw 0 ("nothing detected") enters the filter as
   `mose_none_mm` (the sensor's range), so a window [mose_none_mm, mose_none_mm] means "must see
   nothing" and [0, mose_none_mm] means "don't care". Rows are tested in the order OM 2, 3, 4, 5; the
-  first that matches wins.
+  first that matches wins. The default windows are placeholders that keep a straight pipe (and the approach
+  to a flange) in OM 1; fit them from recordings (`avisd calibrate`, issue 5) before trusting OM 2..5.
 - Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
 """
 
@@ -61,7 +62,7 @@ class ControllerSettings:
     om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 380.0)
     om3_ir1_max_mm: float = _win("OM 3 rule: filtered IR1 upper bound", 400.0)
     om3_ir2_min_mm: float = _win("OM 3 rule: filtered IR2 lower bound", 0.0)
-    om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 60.0)
+    om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 20.0)
     # OM 4: SISN2, -90..0 deg (IR2 cue: the pipe falls away under the down sensor)
     om4_ir0_min_mm: float = _win("OM 4 rule: filtered IR0 lower bound", 380.0)
     om4_ir0_max_mm: float = _win("OM 4 rule: filtered IR0 upper bound", 400.0)

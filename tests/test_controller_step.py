@@ -1,0 +1,183 @@
+"""controller.step as a whole: purity, determinism, trace layout, MoSe, SISN sequencing, MN selection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import controller as c
+from controller.params import SISN_NEURONS
+
+P = c.load_params()
+
+
+def obs(ir=(0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0), steel=(1.0, 1.0), roll=0.0) -> c.Obs:
+    return c.Obs(
+        ir_mm=np.array(ir, dtype=float),
+        steel=np.array(steel, dtype=float),
+        roll_rad=roll,
+        joint_rad=P.joint_home.copy(),
+        magnet_on=(True, True),
+    )
+
+
+def run(observations, state=None):
+    s = state if state is not None else c.initial_state(P, P.joint_home)
+    out = []
+    for o in observations:
+        s, cmd, tr = c.step(P, s, o)
+        out.append((s, cmd, tr))
+    return out
+
+
+def test_step_does_not_mutate_its_inputs():
+    s0 = c.initial_state(P, P.joint_home)
+    for _ in range(50):
+        s0, _, _ = c.step(P, s0, obs())
+    o = obs(ir=(100.0, 0.0, 28.0, 4.0, 9.0, 4.0, 4.0), roll=0.05)
+    snap_state = {k: np.copy(v) if isinstance(v, np.ndarray) else v for k, v in vars(s0).items()}
+    snap_obs = (o.ir_mm.copy(), o.steel.copy(), o.joint_rad.copy())
+    w_in = P.aun.w_in.copy()
+    c.step(P, s0, o)
+    for k, v in vars(s0).items():
+        assert np.array_equal(v, snap_state[k]), k
+    assert np.array_equal(o.ir_mm, snap_obs[0]) and np.array_equal(o.steel, snap_obs[1])
+    assert np.array_equal(o.joint_rad, snap_obs[2])
+    assert np.array_equal(P.aun.w_in, w_in)
+
+
+def test_step_gives_the_same_outputs_twice():
+    s0 = c.initial_state(P, P.joint_home)
+    for _ in range(30):
+        s0, _, _ = c.step(P, s0, obs())
+    a = c.step(P, s0, obs(roll=0.02))
+    b = c.step(P, s0, obs(roll=0.02))
+    assert np.array_equal(a[1].joint_goal_rad, b[1].joint_goal_rad) and a[1].magnet_on == b[1].magnet_on
+    assert np.array_equal(a[2].values, b[2].values)
+
+
+def test_trace_names_are_one_tuple_per_params_and_cover_every_neuron():
+    (_, _, t1), (_, _, t2) = run([obs(), obs()])
+    assert t1.names is P.trace_names and t2.names is P.trace_names
+    assert len(t1.values) == len(P.trace_names) == len(set(P.trace_names))
+    for k, n in enumerate(SISN_NEURONS):
+        for i in range(n):
+            assert f"sisn{k}.n{i}" in P.trace_names
+        assert f"sisn{k}.state" in P.trace_names
+    for layer, n in enumerate((18, 18, 8, 8, 8)):
+        for j in range(n):
+            assert f"au{layer}.u{j}+" in P.trace_names and f"au{layer}.u{j}-" in P.trace_names
+    for name in ("mose.om", "loco.cpg.o1", "loco.vrn.out", "ipn.n5", "mn.M4", "mn.em_front", "mn.em_hind"):
+        assert name in P.trace_names
+
+
+def test_state_names_describe_every_sisn_state():
+    assert len(P.sisn.state_names) == sum(n // 2 for n in SISN_NEURONS)
+    assert P.sisn.state_names[P.sisn.offsets[0] + 6].startswith("sisn0.s12: lower the front foot")
+
+
+def test_magnets_are_never_both_off_over_many_cpg_cycles():
+    rng = np.random.default_rng(1)
+    s = c.initial_state(P, P.joint_home)
+    for _ in range(3000):  # 20 CPG cycles, with flickering steel sensors
+        steel = (float(rng.random() > 0.1), float(rng.random() > 0.1))
+        s, cmd, _ = c.step(P, s, obs(steel=steel))
+        assert any(cmd.magnet_on)
+
+
+def test_a_foot_is_released_only_while_the_other_holds_on_steel():
+    s = c.initial_state(P, P.joint_home)
+    prev = s.em
+    for t in range(1500):
+        steel = (1.0, 0.0 if 400 < t < 700 else 1.0)  # the hind foot loses steel for 10 s
+        s, cmd, _ = c.step(P, s, obs(steel=steel))
+        if prev[0] and not cmd.magnet_on[0]:  # the front was released this tick
+            assert prev[1] and steel[1] == 1.0
+        prev = cmd.magnet_on
+
+
+def test_crawling_mode_follows_the_cpg_and_alternates_the_feet():
+    out = run([obs()] * 600)
+    om = {tr["mose.om"] for _, _, tr in out}
+    assert om == {1.0}
+    mags = {cmd.magnet_on for _, cmd, _ in out}
+    assert {(True, False), (False, True), (True, True)} <= mags
+
+
+def _om_trace(params: c.Params, observations) -> list[float]:
+    s = c.initial_state(params, params.joint_home)
+    oms = []
+    for o in observations:
+        s, _, tr = c.step(params, s, o)
+        oms.append(tr["mose.om"])
+    return oms
+
+
+def test_mose_does_not_switch_on_a_condition_shorter_than_the_persistence():
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=15))
+    near, clear = obs(ir=(100.0, 0, 28, 4, 4, 4, 4)), obs()
+    pattern = ([near] * 14 + [clear] * 10) * 5
+    assert set(_om_trace(p, pattern)) == {1.0}
+
+
+def test_mose_switches_once_the_condition_persisted():
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=15))
+    oms = _om_trace(p, [obs()] * 5 + [obs(ir=(100.0, 0, 28, 4, 4, 4, 4))] * 15)
+    assert oms[-2] == 1.0 and oms[-1] == 5.0
+
+
+def test_mose_treats_nothing_detected_as_out_of_range_not_as_near():
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0))
+    assert set(_om_trace(p, [obs(ir=(0, 0, 28, 4, 4, 4, 4))] * 100)) == {1.0}
+
+
+def test_mose_enters_obstacle_mode_and_sisn3_runs_to_completion_then_releases():
+    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 60 + [obs()] * 2000)
+    oms = [tr["mose.om"] for _, _, tr in out]
+    assert 5.0 in oms
+    first5 = oms.index(5.0)
+    assert 1.0 in oms[first5:], "SISN3 never released MoSe"
+    seq = [tr["sisn3.state"] for _, _, tr in out]
+    visited = [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
+    assert visited[:2] == [22.0, 0.0]
+    assert visited[1:] == [float(2 * i) for i in range(12)][: len(visited) - 1]
+
+
+def test_each_sisn_keeps_exactly_one_state_active():
+    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 60 + [obs()] * 1500)
+    for s, _, _ in out:
+        for off, n in zip(P.sisn.offsets, P.sisn.counts, strict=True):
+            assert s.sisn_s[off : off + n].sum() == 1.0
+
+
+def test_sisn0_waits_in_s6_until_its_ipn0_trigger():
+    up = obs(ir=(0.0, 200.0, 28.0, 4.0, 4.0, 4.0, 4.0))  # IR1 at 200 mm: OM 2, IPN0 silent
+    out = run([up] * 3000)
+    seq = [tr["sisn0.state"] for _, _, tr in out]
+    started = seq[seq.index(0.0) :]
+    assert started[-1] == 6.0 and max(started) == 6.0
+    assert all(tr["ipn.n0"] == 0.0 for _, _, tr in out)
+    trig = obs(ir=(0.0, 100.0, 28.0, 4.0, 4.0, 4.0, 4.0))  # IR1 nearer than 150 mm: IPN0 fires
+    out2 = run([trig] * 5, state=out[-1][0])
+    assert out2[-1][2]["sisn0.state"] == 8.0
+
+
+def test_gate_blocks_traco_while_om_is_1():
+    for _, _cmd, tr in run([obs()] * 300):
+        for j in range(8):
+            assert tr[f"au4.u{j}+"] == 0.0 and tr[f"au4.u{j}-"] == 0.0
+
+
+def test_entering_traco_starts_from_the_last_motor_command():
+    out = run([obs()] * 200 + [obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 100)
+    oms = [tr["mose.om"] for _, _, tr in out]
+    k = oms.index(5.0)
+    before = out[k - 1][1].joint_goal_rad
+    assert np.allclose(out[k][1].joint_goal_rad, before, atol=1e-9)
+
+
+@pytest.mark.parametrize("roll", [0.1, -0.1])
+def test_an_output_follows_the_sign_of_roll(roll):
+    out = run([obs(roll=roll)] * 200)
+    an = out[-1][2]["loco.an.out"]
+    assert np.sign(an) == np.sign(roll)

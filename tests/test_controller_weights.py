@@ -1,0 +1,90 @@
+"""Weight files: the shipped data loads; a wrong entry is named by file and key."""
+
+from __future__ import annotations
+
+import shutil
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from controller import WeightsError, load_params
+from controller.settings import ControllerSettings
+
+
+@pytest.fixture
+def data(tmp_path: Path) -> Path:
+    src = resources.files("controller").joinpath("data")
+    for name in ("joints.toml", "ipn.toml", "sisn.toml", "aun.toml"):
+        shutil.copy(str(src.joinpath(name)), tmp_path / name)
+    return tmp_path
+
+
+def edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+
+
+def test_shipped_weights_load_with_the_papers_sizes():
+    p = load_params()
+    assert p.sisn.counts == (15, 14, 16, 12)
+    assert p.aun.units.n == 60
+    assert p.ipn_w.shape == (6, 11)
+
+
+def test_unknown_action_in_a_sisn_state_is_named(data):
+    edit(
+        data / "sisn.toml",
+        '"hind_detach", "front_hold", "dragging"',
+        '"hind_detach", "front_hold", "draging"',
+    )
+    with pytest.raises(WeightsError, match=r"sisn\.toml: sisn0\.s2\.actions: unknown action 'draging'"):
+        load_params(data_dir=data)
+
+
+def test_target_outside_the_joint_limits_is_named(data):
+    edit(data / "aun.toml", "set_home = { M1 = -0.9,", "set_home = { M1 = -1.9,")
+    with pytest.raises(WeightsError, match=r"aun\.toml: W_D\.set_home\.M1: must be within"):
+        load_params(data_dir=data)
+
+
+def test_target_without_a_rate_is_named(data):
+    edit(data / "aun.toml", "reverse_rear_foot = { M0 = 0.03 }", "")
+    with pytest.raises(WeightsError, match=r"aun\.toml: W_E_rs\.reverse_rear_foot\.M0: missing"):
+        load_params(data_dir=data)
+
+
+def test_unknown_ipn_input_is_named(data):
+    edit(data / "ipn.toml", "weights = { ir1 = -1.0 }", "weights = { ir9 = -1.0 }")
+    with pytest.raises(WeightsError, match=r"ipn\.toml: ipn0\.weights\.ir9: unknown input"):
+        load_params(data_dir=data)
+
+
+def test_wrong_neuron_count_is_named(data):
+    edit(data / "sisn.toml", "neurons = 30", "neurons = 28")
+    with pytest.raises(WeightsError, match=r"sisn\.toml: sisn0\.neurons: the paper's SISN0 has 30"):
+        load_params(data_dir=data)
+
+
+def test_unknown_key_is_rejected(data):
+    edit(data / "joints.toml", "home = 1.54", "home = 1.54\nhome_deg = 88.0")
+    with pytest.raises(WeightsError, match=r"joints\.toml: M2\.home_deg: unknown key"):
+        load_params(data_dir=data)
+
+
+def test_bad_trigger_is_named(data):
+    edit(data / "sisn.toml", 'trigger = "ipn0"', 'trigger = "ipn7"')
+    with pytest.raises(WeightsError, match=r"sisn\.toml: sisn0\.s8\.trigger"):
+        load_params(data_dir=data)
+
+
+def test_mode_with_an_unknown_activation_is_named(data):
+    edit(data / "aun.toml", 'f = "relu"', 'f = "softplus"')
+    with pytest.raises(WeightsError, match=r"aun\.toml: modes\.gate\.f: must be one of"):
+        load_params(data_dir=data)
+
+
+def test_settings_rule_window_inverted_is_named():
+    with pytest.raises(ValueError, match="om5_ir0_min_mm"):
+        load_params(ControllerSettings(om5_ir0_min_mm=300.0, om5_ir0_max_mm=100.0))

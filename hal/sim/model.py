@@ -20,7 +20,7 @@ Joint conventions (world/crawl frame: x forward along the pipe, z = crown normal
   M1 axis in the hind-foot frame and front-foot pitch beta (+ = toe up relative to the hind foot):
       D = hypot(dx, dz); a1 = atan2(dz, dx) + acos(D / 2L); a2 = atan2(dz, dx) - acos(D / 2L)
       M1 = -a1 - 0.025;  M2 = (a1 - a2) - 0.21;  M4 = (a2 - beta) + 0.025
-  (a1, a2 = elevation of link1, link2; swing the hind foot with dz < 0 from the front foot's view the same way).
+  (a1, a2 = elevation of link1, link2; for a hind swing use the same IK with dz < 0, the hind foot lifted).
 - M0 (hind) and M5 (front) yaw about their foot's normal (+z, out of the sole): + turns the part beyond the
   joint counter-clockwise seen from above the sole (M0: the whole body relative to the hind foot;
   M5: the front foot relative to the front ankle).
@@ -103,7 +103,8 @@ def robot_xml(s: SimSettings) -> str:
     front_sites = (
         f'<site name="ir3" pos="{_f(toe, 0, ph)}" zaxis="0 0 -1" size="0.003"/>'
         f'<site name="ir4" pos="{_f(-toe, 0, ph)}" zaxis="0 0 -1" size="0.003"/>'
-        f'<geom name="obstacle_module" class="robot" type="box" size="0.01 0.03 0.02" pos="{_f(mod_x - 0.01, 0, 0.035)}"/>'
+        f'<geom name="obstacle_module" class="robot" type="box" size="0.01 0.03 0.02"'
+        f' pos="{_f(mod_x - 0.01, 0, 0.035)}"/>'
         f'<site name="ir0" pos="{_f(mod_x, 0, 0.035)}" zaxis="1 0 0" size="0.003"/>'
         f'<site name="ir1" pos="{_f(mod_x, 0, 0.045)}" zaxis="1 0 1" size="0.003"/>'
         f'<site name="ir2" pos="{_f(mod_x, 0, 0.025)}" zaxis="1 0 -1" size="0.003"/>'
@@ -118,11 +119,13 @@ def robot_xml(s: SimSettings) -> str:
       <body name="hind_ankle">
         <joint name="M0" class="xm430" axis="0 0 1"/>
         <inertial pos="{_f(0, 0, 0.6 * h)}" mass="{s.ankle_mass_kg}" diaginertia="{ankle_inertia}"/>
-        <geom name="hind_housing" class="robot" type="box" size="0.022 0.03 0.025" pos="{_f(0, 0, h - 0.01)}"/>
+        <geom name="hind_housing" class="robot" type="box" size="0.022 0.03 0.025"
+              pos="{_f(0, 0, h - 0.01)}"/>
         <body name="link1" pos="{_f(0, 0, h)}" quat="{_roty(s.m1_offset_rad)}">
           <joint name="M1" class="xm540" axis="0 1 0"/>
           <inertial pos="{_f(L / 2, 0, 0)}" mass="{s.link_mass_kg}" diaginertia="{link_inertia}"/>
-          <geom name="link1_geom" class="robot" type="capsule" size="0.016" fromto="{_f(0.03, 0, 0, L - 0.03, 0, 0)}"/>
+          <geom name="link1_geom" class="robot" type="capsule" size="0.016"
+                fromto="{_f(0.03, 0, 0, L - 0.03, 0, 0)}"/>
           <body name="apex" pos="{_f(L, 0, 0)}" quat="{_roty(s.m2_offset_rad)}">
             <joint name="M2" class="xm540" axis="0 1 0"/>
             <inertial pos="{_f(m3 / 2, 0, 0)}" mass="{s.apex_mass_kg}" diaginertia="{apex_inertia}"/>
@@ -130,11 +133,13 @@ def robot_xml(s: SimSettings) -> str:
             <body name="link2" pos="{_f(m3, 0, 0)}">
               <joint name="M3" class="xm430" axis="1 0 0"/>
               <inertial pos="{_f((L - m3) / 2, 0, 0)}" mass="{s.link_mass_kg}" diaginertia="{link_inertia}"/>
-              <geom name="link2_geom" class="robot" type="capsule" size="0.016" fromto="{_f(0.02, 0, 0, L - m3 - 0.03, 0, 0)}"/>
+              <geom name="link2_geom" class="robot" type="capsule" size="0.016"
+                    fromto="{_f(0.02, 0, 0, L - m3 - 0.03, 0, 0)}"/>
               <body name="front_ankle" pos="{_f(L - m3, 0, 0)}" quat="{_roty(s.m4_offset_rad)}">
                 <joint name="M4" class="xm540" axis="0 1 0"/>
                 <inertial pos="{_f(0, 0, -0.4 * h)}" mass="{s.ankle_mass_kg}" diaginertia="{ankle_inertia}"/>
-                <geom name="front_housing" class="robot" type="box" size="0.022 0.03 0.025" pos="{_f(0, 0, -0.01)}"/>
+                <geom name="front_housing" class="robot" type="box" size="0.022 0.03 0.025"
+                      pos="{_f(0, 0, -0.01)}"/>
                 <body name="front_foot" pos="{_f(0, 0, -h)}">
                   <joint name="M5" class="xm430" axis="0 0 1"/>
                   {_foot(s, "front_foot", front_sites, s.obstacle_module_mass_kg)}
@@ -184,9 +189,15 @@ def model_xml(sc: Scenario, s: SimSettings, *, friction_scale: float = 1.0) -> s
   <option timestep="{s.timestep_s}" integrator="implicitfast" cone="{s.cone}" impratio="{s.impratio}"
           noslip_iterations="{s.noslip_iterations}" iterations="{s.solver_iterations}"/>
   <default>
-    <default class="robot"><geom contype="0" conaffinity="1" group="2" friction="{mu} 0.005 0.0001"/></default>
-    <default class="pad"><geom contype="0" conaffinity="1" group="2" condim="3" friction="{mu} 0.005 0.0001"/></default>
-    <default class="pipe"><geom contype="1" conaffinity="0" group="{PIPE_GROUP}" rgba="0.5 0.5 0.55 1"/></default>
+    <default class="robot">
+      <geom contype="0" conaffinity="1" group="2" friction="{mu} 0.005 0.0001"/>
+    </default>
+    <default class="pad">
+      <geom contype="0" conaffinity="1" group="2" condim="3" friction="{mu} 0.005 0.0001"/>
+    </default>
+    <default class="pipe">
+      <geom contype="1" conaffinity="0" group="{PIPE_GROUP}" rgba="0.5 0.5 0.55 1"/>
+    </default>
     <default class="xm540">
       <joint armature="{s.xm540_armature_kgm2}" damping="0"/>
       <position kp="{s.xm540_kp_nm_rad}" kv="{s.xm540_kv_nms_rad}" forcelimited="true"

@@ -228,14 +228,15 @@ def parse_scenario(raw: dict[str, Any], where: str) -> Scenario:
         elif "bend_radius_mm" in tab:
             raise ScenarioError(f"{where}: {p}bend_radius_mm: only for joint = 'elbow'")
         segments.append(Segment(length_mm=length, bend_deg=bend, joint=joint, bend_radius_mm=radius))
-    # Elbow tangents must fit on both neighbours (half of each neighbour at most, so two elbows can share one).
+    # Elbow tangents must fit on both neighbours (at most half of each, so two elbows can share one).
     for i, seg in enumerate(segments):
         if seg.joint == "elbow":
             t_mm = seg.bend_radius_mm * math.tan(math.radians(abs(seg.bend_deg)) / 2)
             for j in (i - 1, i):
                 if t_mm > segments[j].length_mm / 2 + 1e-9:
                     raise ScenarioError(
-                        f"{where}: segment[{i + 1}].bend_radius_mm: the elbow's tangent length {t_mm:.0f} mm does not fit "
+                        f"{where}: segment[{i + 1}].bend_radius_mm: the elbow's tangent length {t_mm:.0f} mm "
+                        f"does not fit "
                         f"on segment[{j + 1}] (length_mm {segments[j].length_mm:.0f}, at most half of it)"
                     )
 
@@ -282,7 +283,8 @@ def parse_scenario(raw: dict[str, Any], where: str) -> Scenario:
     for i, fl in enumerate(sc.flanges):
         if fl.at_mm > total_mm:
             raise ScenarioError(
-                f"{where}: flange[{i + 1}].at_mm: beyond the pipeline's end ({total_mm:.0f} mm), got {fl.at_mm}"
+                f"{where}: flange[{i + 1}].at_mm: beyond the pipeline's end ({total_mm:.0f} mm), "
+                f"got {fl.at_mm}"
             )
     if sc.goal_mm > total_mm:
         raise ScenarioError(

@@ -1,4 +1,4 @@
-"""Settings of the simulated world ([sim] in config.toml): robot geometry, masses, magnets, servos, sensors, solver.
+"""Settings of the simulated world ([sim] in config.toml): geometry, masses, magnets, servos, sensors, solver.
 
 Rules:
 - Frozen dataclass with the shared metadata convention ({"doc","unit","min","max","choices"}); the generic
@@ -107,9 +107,11 @@ class SimSettings:
     )
     # --- electromagnets ---
     magnet_force_n: float = field(
-        default=200.0,
+        default=260.0,
         metadata=_m(
-            "nominal holding force at contact (about 2x the static one-foot vertical threshold, sim.md pitfall 8)",
+            "nominal holding force at contact; 2x the measured one-foot vertical threshold (130 N with "
+            "the hind foot holding the arched robot above it, 95 N with the front foot holding it below; "
+            "sim.md pitfall 8)",
             "N",
             min=0.0,
             max=2000.0,
@@ -250,11 +252,22 @@ class SimSettings:
         ),
     )
     impratio: float = field(
-        default=10.0,
-        metadata=_m("friction-to-normal impedance ratio (>= 10 against creep)", min=1.0, max=1000.0),
+        default=100.0,
+        metadata=_m(
+            "friction-to-normal impedance ratio; 100 holds one foot on a vertical pipe with 0.04 mm/s creep",
+            min=1.0,
+            max=1000.0,
+        ),
     )
     noslip_iterations: int = field(
-        default=10, metadata=_m("no-slip solver iterations (0 = off)", min=0, max=100)
+        default=0,
+        metadata=_m(
+            "no-slip iterations; 0 because 10 (zero creep) breaks left-right symmetry: 9 mrad of "
+            "phantom roll "
+            "per open-loop crawl cycle",
+            min=0,
+            max=100,
+        ),
     )
     solver_iterations: int = field(default=50, metadata=_m("main solver iterations", min=1, max=1000))
     settle_s: float = field(
@@ -268,15 +281,18 @@ class SimSettings:
     def validate(self) -> None:
         if self.plate_height_m <= self.magnet_face_height_m:
             raise ValueError(
-                f"plate_height_m: must be above magnet_face_height_m ({self.magnet_face_height_m}), got {self.plate_height_m}"
+                f"plate_height_m: must be above magnet_face_height_m ({self.magnet_face_height_m}), "
+                f"got {self.plate_height_m}"
             )
         if self.pad_x_m * 2 >= self.foot_length_m:
             raise ValueError(
-                f"pad_x_m: pads must lie within the foot (foot_length_m {self.foot_length_m}), got {self.pad_x_m}"
+                f"pad_x_m: pads must lie within the foot (foot_length_m {self.foot_length_m}), "
+                f"got {self.pad_x_m}"
             )
         if self.attach_gap_mm > self.magnet_range_mm:
             raise ValueError(
-                f"attach_gap_mm: must not exceed magnet_range_mm ({self.magnet_range_mm}), got {self.attach_gap_mm}"
+                f"attach_gap_mm: must not exceed magnet_range_mm ({self.magnet_range_mm}), "
+                f"got {self.attach_gap_mm}"
             )
 
     @property

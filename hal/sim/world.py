@@ -325,7 +325,7 @@ class SimWorld:
             return out
 
     def roll_true_rad(self) -> float:
-        """IMU roll of the hind module: tilt of the foot's left axis, + = right side down (sim.md pitfall 4)."""
+        """IMU roll at the hind module: tilt of the foot's left axis, + = right side down (sim.md 4)."""
         with self._lock:
             r = self.data.xmat[self._imu_body].reshape(3, 3)
             return float(math.asin(max(-1.0, min(1.0, r[2, 1]))))
@@ -364,13 +364,16 @@ class SimWorld:
         interpenetration or a foot off the pipe with a ScenarioError naming [start] at_mm."""
         with self._lock:
             m, d, s = self.model, self.data, self.settings
+            self._steps_before_place = self._steps
             mujoco.mj_resetData(m, d)
             point, t, n = self.line.frame_at(at_mm / 1000.0)
             y = np.cross(n, t)
             rot = np.column_stack([t, y, n])
             quat = np.zeros(4)
             mujoco.mju_mat2Quat(quat, rot.reshape(-1))
-            d.qpos[0:3] = point + n * (pad_plane_height_m(s, self.scenario.pipe_radius_m) + 1e-4)
+            d.qpos[0:3] = point + n * (
+                pad_plane_height_m(s, self.scenario.pipe_radius_m) - 2e-4
+            )  # preloaded 0.2 mm: magnets act through contacts
             d.qpos[3:7] = quat
             d.qpos[self._qadr] = self.home_rad
             mujoco.mj_forward(m, d)
@@ -379,7 +382,8 @@ class SimWorld:
                 if c.dist < -s.placement_tolerance_mm / 1000.0:
                     g1, g2 = m.geom(c.geom[0]).name, m.geom(c.geom[1]).name
                     raise ScenarioError(
-                        f"{where}: the robot at {at_mm:.0f} mm in the home posture interpenetrates the pipeline "
+                        f"{where}: the robot at {at_mm:.0f} mm in the home posture interpenetrates "
+                        f"the pipeline "
                         f"({g1} / {g2}, {-c.dist * 1000:.1f} mm deep); move the start"
                     )
             gaps = self._sole_gaps_mm()
@@ -397,6 +401,7 @@ class SimWorld:
                 for _ in range(n_settle):
                     self._chunk(self._chunk_steps)
             d.time = 0.0
+            self.epoch_s += self._steps_before_place * m.opt.timestep  # the clock keeps running: re-epoch
             self._steps = 0
             self._frame = None
             self._last_contact_s = 0.0

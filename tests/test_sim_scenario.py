@@ -1,0 +1,106 @@
+"""Scenario files: shipped ones place, typos are errors naming file and key, placement refuses overlap."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hal.sim import ScenarioError, load_scenario, make_world, shipped_scenarios
+from hal.sim.scenario import parse_scenario
+
+SHIPPED = (
+    "straight",
+    "straight-vertical",
+    "exp1-minus45",
+    "exp1-flange",
+    "exp1-plus45",
+    "exp1-plus90",
+    "exp1-plus135",
+    "exp2-pipeline",
+)
+
+
+def test_every_required_scenario_is_shipped() -> None:
+    assert set(SHIPPED) <= set(shipped_scenarios())
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_places_the_robot_attached_on_the_pipe(name: str) -> None:
+    world = make_world(name, seed=1)
+    assert world.feet_attached() == (True, True)
+    assert world.feet_in_contact() == (True, True)
+    assert world.check_outcome() is None
+
+
+def test_exp2_pipeline_is_seven_and_a_half_metres_with_the_papers_conditions() -> None:
+    sc = load_scenario("exp2-pipeline")
+    assert sum(seg.length_mm for seg in sc.segments) == pytest.approx(7500.0)
+    assert [seg.bend_deg for seg in sc.segments[1:]] == [45.0, -45.0, -45.0, 135.0]
+    assert [seg.joint for seg in sc.segments[1:]] == ["bevel", "bevel", "elbow", "bevel"]
+    assert len(sc.flanges) == 1
+
+
+def test_unknown_key_names_the_file_and_key_with_a_suggestion(tmp_path: Path) -> None:
+    path = tmp_path / "typo.toml"
+    path.write_text(
+        "[[segment]]\nlength_mm = 1000.0\n[[segment]]\nlength_mm = 500.0\nbend_dge = 45.0\n"
+        "[goal]\nat_mm = 900.0\n"
+    )
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    message = str(err.value)
+    assert str(path) in message
+    assert "segment[2].bend_dge" in message
+    assert "bend_deg" in message
+
+
+def test_unknown_top_level_table_is_an_error() -> None:
+    with pytest.raises(ScenarioError, match="stat: unknown key"):
+        parse_scenario(
+            {"segment": [{"length_mm": 1000.0}], "stat": {"at_mm": 1.0}, "goal": {"at_mm": 500.0}}, "x.toml"
+        )
+
+
+def test_unknown_shipped_name_suggests_the_closest() -> None:
+    with pytest.raises(ScenarioError, match="exp1-plus90"):
+        load_scenario("exp1-plus09")
+
+
+def test_elbow_needs_a_radius() -> None:
+    raw = {
+        "segment": [{"length_mm": 1000.0}, {"length_mm": 1000.0, "bend_deg": -45.0, "joint": "elbow"}],
+        "goal": {"at_mm": 500.0},
+    }
+    with pytest.raises(ScenarioError, match=r"segment\[2\]\.bend_radius_mm: missing"):
+        parse_scenario(raw, "e.toml")
+
+
+def test_elbow_centreline_is_shorter_than_the_corner_to_corner_length() -> None:
+    raw = {
+        "segment": [
+            {"length_mm": 1000.0},
+            {"length_mm": 1000.0, "bend_deg": -90.0, "joint": "elbow", "bend_radius_mm": 229.0},
+        ],
+        "goal": {"at_mm": 500.0},
+    }
+    sc = parse_scenario(raw, "e.toml")
+    # 2 tangents of R replaced by a quarter arc of R (chords): 2000 - 2*229 + pi/2*229 = 1901.7 mm
+    assert sc.length_mm == pytest.approx(2000 - 2 * 229 + 3.14159265 / 2 * 229, abs=1.0)
+
+
+def test_placement_refuses_a_start_that_interpenetrates_the_pipe() -> None:
+    # Hind foot 250 mm before a +90 corner: the front foot (308 mm ahead) would be inside the vertical pipe.
+    raw = {
+        "segment": [{"length_mm": 1000.0}, {"length_mm": 800.0, "bend_deg": 90.0}],
+        "start": {"at_mm": 750.0},
+        "goal": {"at_mm": 1500.0},
+    }
+    with pytest.raises(ScenarioError, match=r"start\.at_mm: .*interpenetrates"):
+        make_world(parse_scenario(raw, "corner.toml"))
+
+
+def test_placement_refuses_a_foot_off_the_pipe() -> None:
+    raw = {"segment": [{"length_mm": 400.0}], "start": {"at_mm": 200.0}, "goal": {"at_mm": 300.0}}
+    with pytest.raises(ScenarioError, match=r"start\.at_mm: .*not on the pipe"):
+        make_world(parse_scenario(raw, "short.toml"))

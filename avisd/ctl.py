@@ -124,7 +124,11 @@ class ControlClient:
         line = json.dumps({"id": req_id, "method": method, "params": params or {}}).encode() + b"\n"
         deadline_s = time.monotonic() + self.timeout_s
         try:
-            self._sock.sendall(line)
+            try:
+                self._sock.sendall(line)
+            except (BrokenPipeError, ConnectionResetError):
+                # The server may have closed on us with a notice first (busy, closing): read it.
+                deadline_s = min(deadline_s, time.monotonic() + 0.5)
             while True:
                 reply = self._read_reply(deadline_s)
                 if reply.get("id") in (req_id, None):

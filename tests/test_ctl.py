@@ -204,6 +204,28 @@ def test_release_without_confirm_is_refused_with_a_hint(sock_path: str) -> None:
     assert "add --confirm" in err
 
 
+def test_busy_notice_from_a_full_daemon_exits_1(sock_dir: Path) -> None:
+    path = str(sock_dir / "full.sock")
+    full = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    full.bind(path)
+    full.listen(1)
+
+    def serve() -> None:  # what ControlServer does when every client slot is busy
+        conn, _ = full.accept()
+        conn.sendall(b'{"id": null, "error": {"code": 1, "message": "busy: at most 16 clients"}}\n')
+        conn.close()
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    try:
+        code, _, err = avisctl("--socket", path, "estop")
+    finally:
+        t.join(5.0)
+        full.close()
+    assert code == 1
+    assert err == "avisctl: estop refused: busy: at most 16 clients\n"
+
+
 # ---------------------------------------------------------------- exit 2
 
 

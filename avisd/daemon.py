@@ -61,7 +61,8 @@ T = TypeVar("T")
 # loaded machine; a deadline there only guards against a hang.
 VIRTUAL_BUS_DEADLINE_S = 30.0
 MAX_FAULT_HISTORY = 50
-_SISN_STATE = re.compile(r"^sisn\d+\.s\d+$")
+# SISN state neurons in a trace: "sisnK.sN", or the controller's "sisnK.nN" with N even (odd N are outputs).
+_SISN_STATE = re.compile(r"^sisn(\d+)\.([sn])(\d+)$")
 
 
 class ControllerPort(Protocol):
@@ -676,11 +677,16 @@ class Daemon:
         if trace is not None:
             if "mose.om" in trace.names:
                 out["om"] = round(trace["mose.om"])
-            best, best_v = None, 0.5
+            active: list[tuple[int, str]] = []
             for name, value in zip(trace.names, trace.values.tolist(), strict=True):
-                if value > best_v and _SISN_STATE.match(name):
-                    best, best_v = name, value
-            out["sisn_state"] = best
+                m = _SISN_STATE.match(name)
+                if m and value > 0.5 and (m.group(2) == "s" or int(m.group(3)) % 2 == 0):
+                    active.append((int(m.group(1)), name))
+            out["sisn_active"] = [name for _, name in active]
+            om = out["om"]
+            # OM k enables SISN k-2 (neural.md 3.5); its active state is the one worth showing.
+            current = [name for k, name in active if om is not None and k == om - 2]
+            out["sisn_state"] = current[0] if current else None
         ports: dict[str, Any] = {}
         for name, port in (("servos", self.hal.servos), ("sensors", self.hal.sensors)):
             try:

@@ -173,7 +173,7 @@ def make_fake_hal(clock: Callable[[], float], **kw: Any) -> FakeHal:
     return FakeHal(FakeServoBus(), FakeSensorBoard(clock, **kw), FakeMagnets())
 
 
-TRACE_NAMES = ("mose.om", "sisn0.s0", "sisn0.s1")
+TRACE_NAMES = ("mose.om", "sisn0.s0", "sisn0.s1", "sisn1.n4", "sisn1.n5")
 
 
 @dataclass
@@ -201,5 +201,5 @@ class FakeController:
             if self.goal_fn is None
             else self.goal_fn(self.steps, obs.joint_rad)
         )
-        trace = Trace(TRACE_NAMES, np.array([self.om, 0.9, 0.1]))
+        trace = Trace(TRACE_NAMES, np.array([self.om, 0.9, 0.1, 0.9, 0.95]))  # odd n: an output neuron
         return state + 1, Command(joint_goal_rad=goal, magnet_on=self.magnets), trace

@@ -575,7 +575,8 @@ def test_status_reports_mode_om_sisn_and_feet(make_daemon: MakeDaemon) -> None:
     st = run(go())
     assert st["mode"] == "RUN"
     assert st["om"] == 3
-    assert st["sisn_state"] == "sisn0.s0"
+    assert st["sisn_state"] == "sisn1.n4"  # OM 3 enables SISN1
+    assert st["sisn_active"] == ["sisn0.s0", "sisn1.n4"]
     assert st["feet"]["front"] == {"magnet_on": True, "steel": True, "attached": True}
     assert st["loop"]["ticks"] == 2
     assert set(st) >= {"reason", "faults", "interlock", "magnets", "bus", "joints"}

@@ -2,7 +2,7 @@
 
     avisctl [--socket PATH] [--timeout S] status [--json] [--watch [--interval S] [--count N]]
     avisctl [--socket PATH] start | stop | estop | reset [--json]
-    avisctl [--socket PATH] release --foot front|rear [--confirm] [--force] [--json]
+    avisctl [--socket PATH] release --foot front|rear|hind [--confirm] [--force] [--json]
 
 Rules:
 - Exit codes: 0 done; 1 the daemon answered and did not do it (refused, busy, its internal error);
@@ -40,7 +40,8 @@ EXIT_USAGE = 2
 EXIT_UNREACHABLE = 3
 
 _INVALID_PARAMS = -32602
-FOOT_WIRE_NAMES = {"front": "front", "rear": "hind"}  # avisctl says rear, the paper and daemon say hind
+# avisctl says rear, the paper and the daemon say hind; both are accepted, hind is what is sent.
+FOOT_WIRE_NAMES = {"front": "front", "rear": "hind", "hind": "hind"}
 
 _ANSI_HOME = "\x1b[H"
 _ANSI_CLEAR_LINE = "\x1b[K"
@@ -388,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="switch one foot's magnet off (taking the robot off the pipe by hand)",
     )
     release.add_argument(
-        "--foot", required=True, choices=sorted(FOOT_WIRE_NAMES), help="rear = the hind foot"
+        "--foot", required=True, choices=("front", "rear", "hind"), help="rear is the paper's hind foot"
     )
     release.add_argument("--confirm", action="store_true", help="required: yes, switch this magnet off")
     release.add_argument(

@@ -155,6 +155,12 @@ def test_release_rear_is_sent_as_hind(sock_path: str, daemon: FakeDaemon) -> Non
     assert daemon.calls == [("release", {"foot": "hind", "confirm": True, "force": False})]
 
 
+def test_release_hind_is_accepted_as_the_papers_name(sock_path: str, daemon: FakeDaemon) -> None:
+    code, _, _ = avisctl("--socket", sock_path, "release", "--foot", "hind", "--confirm")
+    assert code == 0
+    assert daemon.calls[0][1]["foot"] == "hind"
+
+
 def test_release_force_is_passed_on(sock_path: str, daemon: FakeDaemon) -> None:
     avisctl("--socket", sock_path, "release", "--foot", "front", "--confirm", "--force")
     assert daemon.calls == [("release", {"foot": "front", "confirm": True, "force": True})]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -186,14 +187,30 @@ async def run_trial(
     )
     t0_s = clock.now()
     max_ticks = None if opts.max_sim_s is None else max(1, int(opts.max_sim_s / period_s))
+    interrupted: list[int] = []
+    loop = asyncio.get_running_loop()
+
+    def on_signal(signum: int) -> None:
+        interrupted.append(signum)
+        daemon.shutdown()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, on_signal, sig)
     try:
         await daemon.open()
         await daemon.run(max_ticks=max_ticks, stop_when=watch.done)
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
         await daemon.close()
         if recorder is not None:
             recorder.close()
-    outcome, reason = watch.outcome or ("time_limit", f"stopped after {clock.now() - t0_s:.1f} s")
+    elapsed_s = clock.now() - t0_s
+    if interrupted:
+        stopped = f"interrupted by {signal.Signals(interrupted[0]).name} after {elapsed_s:.1f} s"
+    else:
+        stopped = f"stopped by --max-sim-s after {elapsed_s:.1f} s"
+    outcome, reason = watch.outcome or ("time_limit", stopped)
     if outcome == "fault":
         reason = daemon.status()["reason"]
     sim_time_s = float(world.sim_time_s)

@@ -216,7 +216,13 @@ def render_status(status: Mapping[str, Any]) -> list[str]:
     mode = _fmt(_get(status, "mode"))
     lines.append(f"mode       {mode}" + (f"  ({reason})" if reason else ""))
     lines.append(f"OM         {_fmt(_get(status, 'om'))}")
-    lines.append(f"SISN state {_fmt(_get(status, 'sisn_state'))}")
+    sisn = f"SISN state {_fmt(_get(status, 'sisn_state'))}"
+    active = _get(status, "sisn_active")
+    if isinstance(active, list) and active:
+        sisn += (
+            "  (active: " + ", ".join(str(a) for a in active[:6]) + (", ..." if len(active) > 6 else "") + ")"
+        )
+    lines.append(sisn)
     period_s = _get(status, "loop.period_s")
     period = "-" if not isinstance(period_s, int | float) else f"{period_s * 1e3:.1f} ms"
     lines.append(

@@ -24,6 +24,7 @@ STATUS: dict[str, Any] = {
     "tick": 1234,
     "om": 3,
     "sisn_state": "sisn0.s12",
+    "sisn_active": ["sisn0.s12", "sisn2.n4"],
     "faults": [{"cause": "bus.comm", "reason": "CRC error", "t_s": 12.5}],
     "fault_causes": {},
     "interlock": {"refusals": 2, "interventions": {"clamp.M2": 5, "rate.M3": 1}},
@@ -122,7 +123,7 @@ def test_status_prints_human_output_and_exits_0(sock_path: str) -> None:
     code, out, err = avisctl("--socket", sock_path, "status")
     assert code == 0 and err == ""
     assert "mode       RUN  (started by request)" in out
-    assert "SISN state sisn0.s12" in out
+    assert "SISN state sisn0.s12  (active: sisn0.s12, sisn2.n4)" in out
     assert "OM         3" in out
     assert "p99 1.5 ms" in out
     assert "hind: magnet on, steel no, NOT attached" in out

@@ -319,7 +319,7 @@ class Daemon:
         if self._controller is None:
             try:
                 self._controller = IAMNCController(self.config.controller)
-            except (ImportError, AttributeError, OSError, ValueError) as exc:
+            except Exception as exc:  # loading shipped weight files: any failure refuses the start
                 return f"controller not available: {type(exc).__name__}: {exc}"
         return ""
 
@@ -448,8 +448,9 @@ class Daemon:
         try:
             return await self._tick_body(slot)
         except Exception as exc:  # THE catch-all: latch FAULT, keep ticking and holding
+            if "tick.exception" not in self._reported:  # the traceback once per latch, never per tick
+                self._log.exception("tick_exception", tick=slot.tick)
             self._latch_fault("tick.exception", f"tick {slot.tick}: {type(exc).__name__}: {exc}")
-            self._log.exception("tick_exception", tick=slot.tick)
             if self._pending_hold and self._bus_open:
                 with contextlib.suppress(Exception):  # already latched; the next tick retries the hold
                     await self._hold_now(None)

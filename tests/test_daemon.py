@@ -595,3 +595,21 @@ def test_config_period_drives_the_loop(make_daemon: MakeDaemon, config: Config, 
     d.observers.append(lambda r: times.append(r.t_s))
     run(open_and_run(d, 3))
     assert np.diff(times) == pytest.approx([0.05, 0.05])
+
+
+def test_an_exception_every_tick_is_logged_once_not_per_tick(make_daemon: MakeDaemon) -> None:
+    d, _, _ = make_daemon()
+    ticks: list[int] = []
+
+    def broken_observer(rec: TickRecord) -> None:
+        ticks.append(rec.tick)
+        raise ValueError("observer bug")
+
+    d.observers.append(broken_observer)
+    with capture_logs() as logs:
+        run(open_and_run(d, 20))
+    events = [e["event"] for e in logs]
+    assert events.count("tick_exception") == 1
+    assert events.count("fault") == 1
+    assert len(ticks) == 20
+    assert d.mode.value == "FAULT"

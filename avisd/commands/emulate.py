@@ -31,18 +31,24 @@ def register(subparsers: Any) -> None:
     sb.set_defaults(func=_sensorboard)
 
 
-def _wait_for_signal() -> None:
-    stop = threading.Event()
+class _StopOnSignal:
+    """SIGINT/SIGTERM set an event; installed before the emulator announces itself."""
 
-    def handler(signum: int, frame: Any) -> None:
-        stop.set()
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self._old: dict[int, Any] = {}
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        while not stop.wait(1.0):
+    def __enter__(self) -> _StopOnSignal:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, lambda signum, frame: self.stop.set())
+        return self
+
+    def wait(self) -> None:
+        while not self.stop.wait(1.0):
             pass
-    finally:
-        for s, h in old.items():
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
             signal.signal(s, h)
 
 
@@ -52,17 +58,17 @@ def _dynamixel(args: argparse.Namespace) -> int:
     cfg = config.load(args.config) if args.config else config.Config()
     servos = DynamixelEmulator.for_joints(cfg.joints, cfg.dynamixel)
     emu = DynamixelEmulator(servos, link=args.link, fast_sync_read_supported=not args.no_fast_sync_read)
-    with emu:
+    with _StopOnSignal() as stopper, emu:
         ids = ", ".join(str(i) for i in sorted(servos))
         print(f"dynamixel emulator: ids {ids} on {args.link} (Ctrl-C to stop)", flush=True)
-        _wait_for_signal()
+        stopper.wait()
     return 0
 
 
 def _sensorboard(args: argparse.Namespace) -> int:
     from hal.sim.emulators.sensorboard import SensorBoardEmulator
 
-    with SensorBoardEmulator(link=args.link, rate_hz=args.rate_hz):
+    with _StopOnSignal() as stopper, SensorBoardEmulator(link=args.link, rate_hz=args.rate_hz):
         print(f"sensor-board emulator: {args.rate_hz:g} Hz on {args.link} (Ctrl-C to stop)", flush=True)
-        _wait_for_signal()
+        stopper.wait()
     return 0

@@ -438,7 +438,9 @@ class DynamixelEmulator:
             if op == p2.PING:
                 for s in sorted(self.servos.values(), key=lambda s: s.dxl_id):
                     if self._answers(s):
-                        self._reply(master, s, 0, _le(s.model_number, 2) + bytes((FIRMWARE_VERSION,)))
+                        self._reply(
+                            master, s, 0, _le(s.model_number, 2) + bytes((s.get(ct.FIRMWARE_VERSION),))
+                        )
             elif op in (p2.SYNC_READ, p2.FAST_SYNC_READ):
                 self._sync_read(master, inst)
             elif op == p2.SYNC_WRITE:
@@ -453,7 +455,7 @@ class DynamixelEmulator:
             return
         s = target
         if op == p2.PING:
-            self._reply(master, s, 0, _le(s.model_number, 2) + bytes((FIRMWARE_VERSION,)), level=0)
+            self._reply(master, s, 0, _le(s.model_number, 2) + bytes((s.get(ct.FIRMWARE_VERSION),)), level=0)
         elif op == p2.READ:
             if len(inst.params) != 4:
                 self._reply(master, s, p2.ERR_DATA_LENGTH, level=1)

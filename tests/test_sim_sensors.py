@@ -72,6 +72,7 @@ def test_rays_do_not_see_the_robot_itself() -> None:
     site = world.model.site("ir5").id
     world.model.site_pos[site] = (0.0, 0.0, 0.2)
     mujoco.mj_forward(world.model, world.data)
+    world.invalidate()
     z = float(world.data.site_xpos[site][2])
     assert world.ir_true_mm()[5] == pytest.approx((z - R_M) * 1000.0, abs=1.0)
 
@@ -81,8 +82,7 @@ def test_inductive_sensors_report_steel_on_the_pipe_and_none_when_lifted() -> No
     assert world.sensor_frame(received_s=0.0).steel == (True, True)
     world.data.qpos[2] += 0.01  # lift the whole robot 10 mm
     mujoco.mj_forward(world.model, world.data)
-    world.step_ticks(0)
-    world._frame = None
+    world.invalidate()
     assert world.sensor_frame(received_s=0.0).steel == (False, False)
 
 
@@ -95,6 +95,7 @@ def _roll_root(world: SimWorld, roll_rad: float) -> None:
     mujoco.mju_mulQuat(out, q, r)  # body-frame rotation about the foot's own x axis
     world.data.qpos[3:7] = out
     mujoco.mj_forward(world.model, world.data)
+    world.invalidate()
 
 
 @pytest.mark.parametrize("roll_deg", [-15.0, 5.0, 10.0])
@@ -115,6 +116,7 @@ def test_imu_roll_ignores_the_pitch_of_the_links() -> None:
         world._qadr[1]
     ] = -1.3  # link1 pitched up strongly: the IMU at the hind module must not care
     mujoco.mj_forward(world.model, world.data)
+    world.invalidate()
     assert world.roll_true_rad() == pytest.approx(math.radians(10.0), abs=1e-6)
 
 

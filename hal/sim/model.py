@@ -25,9 +25,18 @@ Joint conventions (world/crawl frame: x forward along the pipe, z = crown normal
   joint counter-clockwise seen from above the sole (M0: the whole body relative to the hind foot;
   M5: the front foot relative to the front ankle).
 - M3 rolls about link2's axis pointing from the apex toward the front foot: + lowers the front foot's
-  right side (right-hand rule about the forward-pointing link).
-- IMU roll (SensorFrame.roll_rad) is the hind foot's tilt about its forward axis, asin(y_foot . z_world):
-  + = right side down; it is valid at any pitch (sim.md pitfall 4).
+  right side (right-hand rule about the forward-pointing link). Because link2 points about 0.875 rad below
+  the horizontal at home, M3 is part roll, part yaw for the front foot: measured at home, M3 = +0.1 rad gives
+  the front foot roll +0.064 rad (right side down), yaw -0.077 rad (toe turns right) and moves its sole
+  5.8 mm to the left.
+- Roll is unstable without feedback: on the crown, an open-loop crawl (tests/sim_gait.py) turns a 1e-3 rad
+  roll into a fall in about 45 cycles (~15 % growth per cycle). The controller's AN has to correct it.
+- IMU roll (SensorFrame.roll_rad) is the hind foot's lateral tilt, asin(y_foot . z_world): + = right side
+  down (sim.md pitfall 4). It equals the roll about the pipe on a level pipe, does not depend on the links'
+  pitch, shrinks with cos(slope) on a sloped pipe and is 0 on a vertical one (gravity has no lateral part).
+- Feet: the body origin is the pad-plane centre; four sphere pads (r 5 mm) at (+-45, +-20) mm straddle the
+  crown (it rises 2.3 mm above the pad plane on a 6-inch pipe); the plate underside and the sole sensors are
+  8 mm up, the magnet face 3.5 mm up (air gap about 1.2 mm seated, 0.5 mm under magnet load).
 - Sensors (rays; mm): IR0 forward, IR1 45 deg up, IR2 45 deg down from the obstacle module at the front
   toe; IR3 front-foot toe, IR4 front-foot heel, IR5 hind-foot toe, IR6 hind-foot heel, all pointing into
   the surface from the plate; IND0/IND1 at the sole centres. Rays see only pipe geoms (group 1).

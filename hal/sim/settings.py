@@ -127,6 +127,15 @@ class SimSettings:
     magnet_range_mm: float = field(
         default=10.0, metadata=_m("no force beyond this air gap", "mm", min=0.5, max=50.0)
     )
+    magnet_power_w: float = field(
+        default=3.0,
+        metadata=_m(
+            "electrical power of one magnet that is on (a guess; for cost of transport)",
+            "W",
+            min=0.0,
+            max=100.0,
+        ),
+    )
     attach_gap_mm: float = field(
         default=4.0,
         metadata=_m("ground truth 'attached': magnet on and air gap below this", "mm", min=0.1, max=20.0),

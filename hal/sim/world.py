@@ -155,6 +155,11 @@ class SimWorld:
         self._frame_step = -1
         self._frame: SensorFrame | None = None
         self._steps = 0
+        # Per-physics-step caches (invalidated by the step counter; place() resets them).
+        self._gaps_cache: NDArray[np.float64] | None = None
+        self._gaps_step = -1
+        self._feet_s_cache: NDArray[np.float64] | None = None
+        self._feet_s_step = -1
         if place:
             self.place(scenario.start_mm + self.draw.start_offset_mm)
 
@@ -290,6 +295,14 @@ class SimWorld:
         factor = np.where(g > s.magnet_range_mm, 0.0, factor)
         self.data.ctrl[self._mag_act] = np.where(self.magnet_on, factor, 0.0)
 
+    def power_w(self) -> float:
+        """Electrical power estimate for cost of transport: 12 V times the servos' |current| plus the
+        magnets that are on (SimSettings.magnet_power_w each). A model, not a measurement."""
+        with self._lock:
+            force = np.abs(self.data.actuator_force[self._act])
+            servo_w = float(np.sum(12.0 * force / self.stall_nm * self.stall_current_a))
+            return servo_w + float(np.sum(self.magnet_on)) * self.settings.magnet_power_w
+
     # -------------------------------------------------------------------------------------------- sensors
     def _ray_m(self, site: int) -> float:
         d = self.data
@@ -306,12 +319,16 @@ class SimWorld:
         return float(dist)
 
     def _sole_gaps_mm(self) -> NDArray[np.float64]:
+        """Air gap under each magnet face (front, hind), mm; inf = no steel below. Cached per physics step."""
+        if self._gaps_step == self._steps and self._gaps_cache is not None:
+            return self._gaps_cache
         s = self.settings
         out = np.full(2, math.inf)
         for k, site in enumerate(self._sole_site):
             dist = self._ray_m(int(site))
             if dist >= 0:
                 out[k] = (dist - (s.plate_height_m - s.magnet_face_height_m)) * 1000.0
+        self._gaps_cache, self._gaps_step = out, self._steps
         return out
 
     def ir_true_mm(self) -> NDArray[np.float64]:
@@ -377,6 +394,7 @@ class SimWorld:
             d.qpos[3:7] = quat
             d.qpos[self._qadr] = self.home_rad
             mujoco.mj_forward(m, d)
+            self.invalidate()
             where = f"{self.scenario.path}: start.at_mm"
             for c in d.contact[: d.ncon]:
                 if c.dist < -s.placement_tolerance_mm / 1000.0:
@@ -403,16 +421,26 @@ class SimWorld:
             d.time = 0.0
             self.epoch_s += self._steps_before_place * m.opt.timestep  # the clock keeps running: re-epoch
             self._steps = 0
-            self._frame = None
+            self.invalidate()
             self._last_contact_s = 0.0
             self._start_s_m = self._feet_s_m()
             self._best_mm, self._best_s = 0.0, 0.0
             self.peak_torque_nm = np.zeros(6)
 
+    def invalidate(self) -> None:
+        """Drop the per-step caches; call after changing MjData by hand (tests, kinematic sweeps)."""
+        with self._lock:
+            self._gaps_cache = self._feet_s_cache = None
+            self._frame = None
+
     # -------------------------------------------------------------------------------------- ground truth
     def _feet_s_m(self) -> NDArray[np.float64]:
+        if self._feet_s_step == self._steps and self._feet_s_cache is not None:
+            return self._feet_s_cache
         xpos = self.data.xpos
-        return np.array([self.line.project(xpos[b])[0] for b in self._foot_body])
+        out = np.array([self.line.project(xpos[b])[0] for b in self._foot_body])
+        self._feet_s_cache, self._feet_s_step = out, self._steps
+        return out
 
     def feet_s_mm(self) -> tuple[float, float]:
         """Arc length of each sole centre's nearest centreline point, mm (front, hind)."""

@@ -105,10 +105,8 @@ async def _with_driver(port: str, duration_s: float, latency_ms: int, period_s: 
     stop = False
 
     def tick() -> None:
-        try:
+        with contextlib.suppress(Exception):  # a late reply is part of what we measure; keep going
             bus.read()  # type: ignore[attr-defined]
-        except Exception:  # a missing servo's timeouts are what we measure; keep going
-            pass
         bus.write_goals(goal)  # type: ignore[attr-defined]
 
     async def ticker() -> None:
@@ -152,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     with emulator_process(True) as link:
         for period_s, label in ((1 / 30, "30 Hz ticks"), (0.0, "back-to-back ticks")):
             late = asyncio.run(_with_driver(link, args.stall_s, args.latency_ms, period_s))
-            print(f"asyncio 1 ms sleep lateness, driver in a worker thread ({label}): p50 {_pct(late, 50):.3f} "
+            print(f"asyncio 1 ms sleep lateness, driver in a worker thread ({label}): "
+                  f"p50 {_pct(late, 50):.3f} "
                   f"p99 {_pct(late, 99):.3f} max {max(late):.3f} ms")  # fmt: skip
     return 0
 

@@ -52,7 +52,7 @@ from avisd.supervisor import (
     transition,
 )
 from controller.api import Command, Obs, Trace
-from hal.errors import CommError, HalError
+from hal.errors import CommError, DeadlineExceeded, HalError
 from hal.ports import FEET, JOINT_NAMES, Hal, JointState, SensorFrame
 
 T = TypeVar("T")
@@ -61,6 +61,7 @@ T = TypeVar("T")
 # loaded machine; a deadline there only guards against a hang.
 VIRTUAL_BUS_DEADLINE_S = 30.0
 MAX_FAULT_HISTORY = 50
+OPEN_ATTEMPTS = 3  # servo-bus open retried on a transient CommError (not a deadline or a missing device)
 # SISN state neurons in a trace: "sisnK.sN", or the controller's "sisnK.nN" with N even (odd N are outputs).
 _SISN_STATE = re.compile(r"^sisn(\d+)\.([sn])(\d+)$")
 
@@ -208,7 +209,14 @@ class Daemon:
     async def _open_bus(self, deadline_s: float) -> bool:
         assert self._worker is not None
         try:
-            joints = await self._worker.call(self.hal.servos.open, deadline_s=deadline_s)
+            for attempt in range(1, OPEN_ATTEMPTS + 1):
+                try:
+                    joints = await self._worker.call(self.hal.servos.open, deadline_s=deadline_s)
+                    break
+                except CommError as exc:  # transient: a lost status packet must not keep the bus shut
+                    if attempt == OPEN_ATTEMPTS or isinstance(exc, DeadlineExceeded):
+                        raise
+                    self._log.warning("servos_open_retry", attempt=attempt, error=str(exc))
         except HalError as exc:
             self._bus_open_error = f"servo bus did not open: {type(exc).__name__}: {exc}"
             self._causes["bus.open"] = self._bus_open_error

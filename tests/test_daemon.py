@@ -613,3 +613,20 @@ def test_an_exception_every_tick_is_logged_once_not_per_tick(make_daemon: MakeDa
     assert events.count("fault") == 1
     assert len(ticks) == 20
     assert d.mode.value == "FAULT"
+
+
+def test_open_retries_a_transient_comm_error(make_daemon: MakeDaemon) -> None:
+    d, fake, _ = make_daemon()
+    opens = fake.servos.open
+    failures = [CommError("no status packet")]
+
+    def flaky_open() -> Any:
+        if failures:
+            fake.servos._record("open")
+            raise failures.pop()
+        return opens()
+
+    fake.servos.open = flaky_open  # type: ignore[method-assign]
+    run(open_and_run(d, 2))
+    assert d.mode.value == "HOLD"
+    assert fake.servos.names().count("open") == 2

@@ -24,6 +24,7 @@ from avisd.halfactory import HalFactoryError, build_hal
 from avisd.loop import LoopClock
 from avisd.records import TickRecord
 from avisd.sdnotify import Notifier
+from hal.errors import HalError
 from hal.ports import Hal
 
 CLOSE_BUDGET_S = 4.0  # systemd's stop timeout is longer; the issue asks for exit within 5 s
@@ -41,8 +42,9 @@ def _main(args: argparse.Namespace) -> int:
     logs.configure(cfg.logging.level, cfg.logging.format)
     try:
         return asyncio.run(run_daemon(cfg, socket_path=args.socket or cfg.control.socket_path))
-    except (HalFactoryError, ControlSocketError) as exc:
-        print(f"avisd: {exc}", file=sys.stderr)
+    except (HalFactoryError, ControlSocketError, HalError) as exc:
+        # Raised before the robot is held (socket, HAL factory, magnets not claimable): nothing to release.
+        print(f"avisd: cannot start: {exc}", file=sys.stderr)
         return 1
 
 

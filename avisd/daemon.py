@@ -54,6 +54,7 @@ from avisd.supervisor import (
 from controller.api import Command, Obs, Trace
 from hal.errors import CommError, DeadlineExceeded, HalError
 from hal.ports import FEET, JOINT_NAMES, Hal, JointState, SensorFrame
+from hal.sensorboard.codec import STATUS_IMU_FAULT, STATUS_IR_FAULT, status_names
 
 T = TypeVar("T")
 
@@ -61,6 +62,7 @@ T = TypeVar("T")
 # loaded machine; a deadline there only guards against a hang.
 VIRTUAL_BUS_DEADLINE_S = 30.0
 MAX_FAULT_HISTORY = 50
+SENSOR_FAULT_BITS = STATUS_IMU_FAULT | STATUS_IR_FAULT  # the board's other status bits are informational
 OPEN_ATTEMPTS = 3  # servo-bus open retried on a transient CommError (not a deadline or a missing device)
 # SISN state neurons in a trace: "sisnK.sN", or the controller's "sisnK.nN" with N even (odd N are outputs).
 _SISN_STATE = re.compile(r"^sisn(\d+)\.([sn])(\d+)$")
@@ -150,6 +152,7 @@ class Daemon:
         self._last_trace: Trace | None = None
         self._last_tick = -1
         self._last_seq: int | None = None
+        self._gap_faults: int | None = None
         self._release: tuple[str, bool] | None = None
         self._causes: dict[str, str] = {}  # fault causes present as of the latest tick
         self._reported: set[str] = set()  # causes already reported in the current latch
@@ -441,15 +444,26 @@ class Daemon:
             causes["sensors.stale"] = (
                 f"sensor board: newest frame is {age_s:.3f} s old (max {cfg.max_frame_age_s:g} s)"
             )
-        if self._last_seq is not None and frame.seq > self._last_seq:
+        gap_faults = self.hal.sensors.stats().counters.get("gap_faults")
+        if gap_faults is not None:
+            # The driver sees every frame, the tick only the newest: its count of gaps > max_seq_gap decides.
+            if self._gap_faults is not None and gap_faults > self._gap_faults:
+                causes["sensors.seq_gap"] = (
+                    f"sensor board: more than {cfg.max_seq_gap} frames lost in a row "
+                    f"({gap_faults - self._gap_faults} time(s) since the last tick)"
+                )
+            self._gap_faults = gap_faults
+        elif self._last_seq is not None and frame.seq > self._last_seq:
+            # A port without the counter: judge the newest frames (right while the board is not much
+            # faster than the tick).
             gap = frame.seq - self._last_seq - 1
             if gap > cfg.max_seq_gap:
                 causes["sensors.seq_gap"] = (
                     f"sensor board: {gap} frames missing (seq {self._last_seq} -> {frame.seq})"
                 )
         self._last_seq = frame.seq
-        if frame.status:
-            causes["sensors.status"] = f"sensor board status 0x{frame.status:02x}"
+        if frame.status & SENSOR_FAULT_BITS:
+            causes["sensors.status"] = f"sensor board reports {', '.join(status_names(frame.status))}"
 
     async def _tick(self, slot: TickSlot) -> TickRecord:
         self._last_tick = slot.tick

@@ -106,6 +106,8 @@ class FakeSensorBoard:
         self.seq = 0
         self.frozen = False  # True: latest() keeps returning the last frame (it goes stale)
         self.seq_jump = 0  # added to the next frame's seq (a gap)
+        self.status = 0  # board status bits of the next frames
+        self.gap_faults: int | None = None  # a driver's count of gaps > max_seq_gap (None: not reported)
         self.started = False
         self.stopped = False
         self._last: SensorFrame | None = None
@@ -119,7 +121,12 @@ class FakeSensorBoard:
         self.seq += 1 + self.seq_jump
         self.seq_jump = 0
         self._last = SensorFrame(
-            seq=self.seq, ir_mm=self.ir_mm, steel=self.steel, roll_rad=0.0, status=0, received_s=self.clock()
+            seq=self.seq,
+            ir_mm=self.ir_mm,
+            steel=self.steel,
+            roll_rad=0.0,
+            status=self.status,
+            received_s=self.clock(),
         )
         return self._last
 
@@ -127,7 +134,10 @@ class FakeSensorBoard:
         self.stopped = True
 
     def stats(self) -> PortStats:
-        return PortStats({"frames": self.seq})
+        counters = {"frames": self.seq}
+        if self.gap_faults is not None:
+            counters["gap_faults"] = self.gap_faults
+        return PortStats(counters)
 
 
 class FakeMagnets:

@@ -382,6 +382,39 @@ def test_sensor_seq_gap_is_a_fault(make_daemon: MakeDaemon, config: Config) -> N
     assert d.status()["faults"][0]["cause"] == "sensors.seq_gap"
 
 
+def test_driver_counted_seq_gap_is_a_fault_and_frame_skips_are_not(make_daemon: MakeDaemon) -> None:
+    d, fake, _ = make_daemon()
+    fake.sensors.gap_faults = 0
+
+    async def go() -> str:
+        await d.open()
+        fake.sensors.seq_jump = 10  # the board runs faster than the tick: the driver saw every frame
+        await d.run(max_ticks=3)
+        mode = d.mode.value
+        fake.sensors.gap_faults = 1  # the driver counted a real gap
+        await d.run(max_ticks=2)
+        return mode
+
+    assert run(go()) == "HOLD"
+    assert d.status()["faults"][0]["cause"] == "sensors.seq_gap"
+
+
+def test_board_fault_bits_are_a_fault_and_informational_bits_are_not(make_daemon: MakeDaemon) -> None:
+    d, fake, _ = make_daemon()
+
+    async def go() -> str:
+        await d.open()
+        fake.sensors.status = 0x08  # reset: informational
+        await d.run(max_ticks=2)
+        mode = d.mode.value
+        fake.sensors.status = 0x01  # IMU fault
+        await d.run(max_ticks=2)
+        return mode
+
+    assert run(go()) == "HOLD"
+    assert "imu fault" in d.status()["reason"]
+
+
 def test_exception_in_the_tick_latches_fault_and_the_loop_keeps_holding(make_daemon: MakeDaemon) -> None:
     d, fake, _ = make_daemon(controller=FakeController(raise_at=3))
     ticks: list[str] = []

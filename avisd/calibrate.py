@@ -11,10 +11,11 @@ Rules:
 - Features come from the recording's own filtered MoSe trace columns when they exist ("mose.ir0" ...,
   see `_FILTERED_PATTERNS`), otherwise the raw `sensor.irK_mm` columns are filtered here with the
   controller's gain.
-- The fit is a deterministic threshold search in numpy (no sklearn): per OM (in priority order) the
-  class's bounding box, each side then pushed outward to the midpoint of the gap to the nearest sample of
-  another class that the box would newly capture, or to the range limit when nothing blocks it (maximum
-  margin, "don't care" where the data allow).
+- The fit is a deterministic threshold search in numpy (no sklearn), one OM at a time in rule order:
+  coordinate search of the six bounds for the most own minus other samples inside (`fit_box`), then
+  each bound moved out to the middle of the gap between the class's edge (its 1 % quantile inside the
+  window, so a few IR-dropout tails do not move it) and the nearest other sample, or to the range limit
+  when nothing blocks it (soft maximum margin; "don't care" where the data allow).
 - Held-out accuracy uses a seeded split of contiguous blocks of ticks, stratified by condition (neighbouring
   ticks are nearly identical, so a per-tick split would flatter the fit).
 - Pure functions; printing and files live in avisd/commands/calibrate.py, the figure in avisd/plot.py.
@@ -23,6 +24,7 @@ Rules:
 from __future__ import annotations
 
 import datetime as dt
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -80,13 +82,18 @@ def canonical_condition(name: str) -> str:
 
 
 def lowpass_ir(raw_mm: NDArray[np.float64], *, gain: float, none_mm: float) -> NDArray[np.float64]:
-    """The controller's MoSe filter over raw IR columns (n, k): 0 -> none_mm, then lp += gain*(x - lp)."""
-    x = np.where(np.isfinite(raw_mm) & (raw_mm > 0.0), raw_mm, none_mm).astype(np.float64)
-    x = np.minimum(x, none_mm)
-    out = np.empty_like(x)
-    lp = x[0].copy() if len(x) else np.zeros(x.shape[1:])
-    for t in range(len(x)):
-        lp += gain * (x[t] - lp)
+    """The controller's MoSe filter over raw IR columns (n, k): 0 -> none_mm, then lp += gain*(x - lp).
+
+    The filter starts at the first frame (as the controller does); a row without a frame (NaN: the board
+    had not sent one) holds the filter and is NaN in the output, so it is dropped, never read as "nothing".
+    """
+    raw = np.asarray(raw_mm, dtype=np.float64)
+    present = np.isfinite(raw).all(axis=1)
+    x = np.minimum(np.where(raw > 0.0, raw, none_mm), none_mm)
+    out = np.full_like(x, np.nan)
+    lp: NDArray[np.float64] | None = None
+    for t in np.flatnonzero(present).tolist():
+        lp = x[t].copy() if lp is None else lp + gain * (x[t] - lp)
         out[t] = lp
     return out
 
@@ -222,14 +229,133 @@ def _inside(box: Box, x: NDArray[np.float64]) -> NDArray[np.bool_]:
     return ok
 
 
+def _best_bound(own: NDArray[np.float64], oth: NDArray[np.float64], side: str, weight: float) -> float | None:
+    """The own value that, as the lower ("lo") or upper ("hi") bound, maximises own_in - weight*others_in."""
+    if len(own) == 0:
+        return None
+    cand = np.unique(own)
+    o, q = np.sort(own), np.sort(oth)
+    if side == "lo":
+        n_own = len(o) - np.searchsorted(o, cand, "left")
+        n_oth = len(q) - np.searchsorted(q, cand, "left")
+        score = n_own - weight * n_oth
+        return float(cand[int(np.argmax(score))])  # first max = the smallest bound = the widest window
+    n_own = np.searchsorted(o, cand, "right")
+    n_oth = np.searchsorted(q, cand, "right")
+    score = n_own - weight * n_oth
+    return float(cand[len(cand) - 1 - int(np.argmax(score[::-1]))])  # the largest bound among the maxima
+
+
+def _inside_except(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], x: NDArray[np.float64], d: int
+) -> NDArray[np.bool_]:
+    ok = np.ones(len(x), dtype=bool)
+    for e in range(3):
+        if e != d:
+            ok &= (x[:, e] >= lo[e]) & (x[:, e] <= hi[e])
+    return ok
+
+
+def _inside_arr(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], x: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    return np.all((x >= lo) & (x <= hi), axis=1)
+
+
+def _coordinate_search(
+    own: NDArray[np.float64],
+    others: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    other_weight: float,
+    rounds: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    lo, hi = lo.copy(), hi.copy()
+    for _ in range(rounds):
+        before = (lo.copy(), hi.copy())
+        for d in range(3):
+            ro, rq = _inside_except(lo, hi, own, d), _inside_except(lo, hi, others, d)
+            o, q = own[ro, d], others[rq, d]
+            new_lo = _best_bound(o[o <= hi[d]], q[q <= hi[d]], "lo", other_weight)
+            if new_lo is not None:
+                lo[d] = new_lo
+            o2, q2 = own[ro, d], others[rq, d]
+            new_hi = _best_bound(o2[o2 >= lo[d]], q2[q2 >= lo[d]], "hi", other_weight)
+            if new_hi is not None:
+                hi[d] = new_hi
+        if np.array_equal(before[0], lo) and np.array_equal(before[1], hi):
+            break
+    return lo, hi
+
+
+def fit_box(
+    own: NDArray[np.float64],
+    others: NDArray[np.float64],
+    *,
+    none_mm: float,
+    trim: float = 0.0,
+    other_weight: float = 1.0,
+    margin_mm: float = math.inf,
+    edge_quantile: float = 0.0,
+    rounds: int = 8,
+) -> Box:
+    """One OM's window: a threshold search over its six bounds, then soft maximum-margin bound placement.
+
+    From several starts (the class's range, or its `trim` quantiles, and tighter quantile cores), bound by
+    bound until nothing changes, move each bound to the own sample value that maximises (own samples
+    inside) - other_weight * (other samples inside); keep the best. Then each bound moves out to the middle
+    of the gap between the class's edge (its `edge_quantile` inside the window) and the nearest other
+    sample beyond it (within the window in the other two channels), by at most `margin_mm` and never past
+    the range limits (0, none_mm): where nothing blocks, the window ends `margin_mm` beyond the data
+    (math.inf: at the limit, "don't care").
+    """
+
+    def score(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> float:
+        return float(_inside_arr(lo, hi, own).sum() - other_weight * _inside_arr(lo, hi, others).sum())
+
+    # Coordinate search from several starts (the class's full range, then ever tighter cores), so a wide
+    # start swollen by outliers (IR dropouts pull the filtered values) cannot trap the search.
+    best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
+    for q in sorted({trim, 0.05, 0.15, 0.3}):
+        lo = np.quantile(own, q, axis=0).astype(np.float64)
+        hi = np.quantile(own, 1.0 - q, axis=0).astype(np.float64)
+        lo, hi = _coordinate_search(own, others, lo, hi, other_weight, rounds)
+        sc = score(lo, hi)
+        if best is None or sc > best[0]:
+            best = (sc, lo, hi)
+    assert best is not None
+    _, lo, hi = best
+    # Soft margin: each bound sits in the middle between the class's edge, taken at the `edge_quantile`
+    # of its samples inside the window (so a few dropout tails do not push it), and the nearest other
+    # sample beyond that edge.
+    inside = own[_inside_arr(lo, hi, own)]
+    if edge_quantile > 0 and len(inside):
+        lo = np.maximum(lo, np.quantile(inside, edge_quantile, axis=0))
+        hi = np.minimum(hi, np.quantile(inside, 1.0 - edge_quantile, axis=0))
+    for d in range(3):
+        cand = others[_inside_except(lo, hi, others, d), d]
+        below = cand[cand < lo[d]]
+        above = cand[cand > hi[d]]
+        gap_lo = 0.5 * (lo[d] - below.max()) if below.size else math.inf
+        gap_hi = 0.5 * (above.min() - hi[d]) if above.size else math.inf
+        lo[d] = max(0.0, lo[d] - min(gap_lo, margin_mm))
+        hi[d] = min(none_mm, hi[d] + min(gap_hi, margin_mm))
+    w = [(float(np.clip(lo[d], 0.0, none_mm)), float(np.clip(hi[d], 0.0, none_mm))) for d in range(3)]
+    return (w[0], w[1], w[2])
+
+
 def fit_windows(
     x: NDArray[np.float64],
     om: NDArray[np.int64],
     *,
     none_mm: float,
     trim: float = 0.0,
+    other_weight: float = 1.0,
+    margin_mm: float = math.inf,
+    edge_quantile: float = 0.0,
 ) -> dict[int, Box]:
-    """Windows per OM 2..5 (only for OMs present in `om`); see the module header for the method."""
+    """Windows per OM 2..5 (only for OMs present in `om`), fitted in rule order: a sample an earlier row
+    already captures is out of reach of the later rows, so it neither counts for nor against them."""
     windows: dict[int, Box] = {}
     captured = np.zeros(len(x), dtype=bool)
     for k in OMS:
@@ -237,22 +363,15 @@ def fit_windows(
         own = x[cls & ~captured]
         if len(own) == 0:
             continue
-        lo = np.quantile(own, trim, axis=0) if trim > 0 else own.min(axis=0)
-        hi = np.quantile(own, 1.0 - trim, axis=0) if trim > 0 else own.max(axis=0)
-        lo, hi = lo.astype(np.float64), hi.astype(np.float64)
-        others = x[~cls & ~captured]
-        for d in range(3):
-            rest = [e for e in range(3) if e != d]
-            inside_rest = np.ones(len(others), dtype=bool)
-            for e in rest:
-                inside_rest &= (others[:, e] >= lo[e]) & (others[:, e] <= hi[e])
-            cand = others[inside_rest, d]
-            below = cand[cand < lo[d]]
-            lo[d] = 0.5 * (below.max() + lo[d]) if below.size else 0.0
-            above = cand[cand > hi[d]]
-            hi[d] = 0.5 * (above.min() + hi[d]) if above.size else none_mm
-        w = [(float(np.clip(lo[d], 0.0, none_mm)), float(np.clip(hi[d], 0.0, none_mm))) for d in range(3)]
-        windows[k] = (w[0], w[1], w[2])
+        windows[k] = fit_box(
+            own,
+            x[~cls & ~captured],
+            none_mm=none_mm,
+            trim=trim,
+            other_weight=other_weight,
+            margin_mm=margin_mm,
+            edge_quantile=edge_quantile,
+        )
         captured |= _inside(windows[k], x)
     return windows
 
@@ -302,13 +421,22 @@ def calibrate(
     test_fraction: float = 0.3,
     seed: int = 0,
     trim: float = 0.0,
+    margin_mm: float = math.inf,
+    edge_quantile: float = 0.01,
     sources: Sequence[str] = (),
 ) -> Calibration:
     base = base or ControllerSettings()
     test = split_blocks(samples.block, samples.condition, test_fraction=test_fraction, seed=seed)
     train = ~test
     om = samples.om
-    windows = fit_windows(samples.x[train], om[train], none_mm=base.mose_none_mm, trim=trim)
+    windows = fit_windows(
+        samples.x[train],
+        om[train],
+        none_mm=base.mose_none_mm,
+        trim=trim,
+        margin_mm=margin_mm,
+        edge_quantile=edge_quantile,
+    )
     settings = apply_windows(base, windows)
     # Evaluate the rounded table, exactly as the daemon will use it.
     table: dict[int, Box] = {k: (w[0], w[1], w[2]) for k, w in zip(OMS, settings.mose_windows(), strict=True)}

@@ -99,6 +99,13 @@ def test_lowpass_maps_nothing_to_the_sensor_range_before_filtering() -> None:
     np.testing.assert_allclose(out[:, 0], [NONE, NONE, 250.0])
 
 
+def test_lowpass_skips_ticks_without_a_frame_instead_of_reading_nothing() -> None:
+    raw = np.array([[np.nan], [100.0], [np.nan], [200.0]])
+    out = lowpass_ir(raw, gain=0.5, none_mm=NONE)
+    assert np.isnan(out[0, 0]) and np.isnan(out[2, 0])
+    np.testing.assert_allclose(out[[1, 3], 0], [100.0, 150.0])
+
+
 def test_condition_names_accept_the_papers_spelling() -> None:
     assert canonical_condition("+45") == "plus45"
     assert canonical_condition("flange") == "obstacle"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import textwrap
 from pathlib import Path
@@ -79,6 +80,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="ignore this fraction of each condition's extreme samples per side (default: 0)",
     )
     m.add_argument(
+        "--margin-mm",
+        type=float,
+        default=math.inf,
+        help="a window ends at most this far beyond the data of its condition (default: to the middle "
+        "of the gap to the next condition, or the range limit: 'don't care')",
+    )
+    m.add_argument(
+        "--edge-quantile",
+        type=float,
+        default=0.01,
+        help="a condition's edge, for placing a bound in the gap, is this quantile of its samples "
+        "(robust to IR dropout tails; default: %(default)s)",
+    )
+    m.add_argument(
         "--source",
         choices=("auto", "trace", "raw"),
         default="auto",
@@ -114,6 +129,8 @@ def run_mose(args: argparse.Namespace) -> int:
             test_fraction=args.test_fraction,
             seed=args.seed,
             trim=args.trim,
+            margin_mm=args.margin_mm,
+            edge_quantile=args.edge_quantile,
             sources=[f"{c}={p}" for c, p in specs],
         )
     except (OSError, ValueError, KeyError) as exc:

@@ -129,3 +129,28 @@ def test_ir_noise_is_seeded() -> None:
     other = SimWorld(parse_scenario(raw, "n.toml"), SimSettings(), seed=8, trial=2).sensor_frame(0.0).ir_mm
     assert frames[0] == frames[1]
     assert other != frames[0]
+
+
+@pytest.mark.parametrize("hind_mm", [540.0, 570.0, 600.0])
+def test_down_ir_reads_the_analytic_distance_to_a_convex_elbow(hind_mm: float) -> None:
+    raw = {
+        "segment": [
+            {"length_mm": 1000.0},
+            {"length_mm": 1000.0, "bend_deg": -45.0, "joint": "elbow", "bend_radius_mm": 229.0},
+        ],
+        "goal": {"at_mm": 1500.0},
+    }
+    world = _world(raw, hind_mm)
+    site = world.model.site("ir2").id
+    o = world.data.site_xpos[site][[0, 2]]
+    d = np.array([1.0, -1.0]) / math.sqrt(2)
+    # The extrados in the x-z plane: a circle about the elbow's centre, radius R + r.
+    arc_start_x = 1.0 - 0.229 * math.tan(math.radians(22.5))
+    c = np.array([arc_start_x, -0.229])
+    rho = 0.229 + R_M
+    f = o - c
+    b = float(f @ d)
+    u = -b - math.sqrt(b * b - (float(f @ f) - rho * rho))  # first hit of the ray with the circle
+    hit = o + u * d
+    assert hit[0] > arc_start_x  # the ray really lands on the elbow, not on the straight before it
+    assert world.sensor_frame(received_s=0.0).ir_mm[2] == pytest.approx(u * 1000.0, abs=2.0)

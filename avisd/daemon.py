@@ -444,8 +444,11 @@ class Daemon:
             causes["sensors.stale"] = (
                 f"sensor board: newest frame is {age_s:.3f} s old (max {cfg.max_frame_age_s:g} s)"
             )
-        gap_faults = self.hal.sensors.stats().counters.get("gap_faults")
-        if gap_faults is not None:
+        counters = self.hal.sensors.stats().counters
+        # A driver that counts gaps (hal/sensorboard reports last_gap always, gap_faults once it happened).
+        counts_gaps = "gap_faults" in counters or "last_gap" in counters
+        if counts_gaps:
+            gap_faults = counters.get("gap_faults", 0)
             # The driver sees every frame, the tick only the newest: its count of gaps > max_seq_gap decides.
             if self._gap_faults is not None and gap_faults > self._gap_faults:
                 causes["sensors.seq_gap"] = (

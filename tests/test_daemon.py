@@ -384,7 +384,7 @@ def test_sensor_seq_gap_is_a_fault(make_daemon: MakeDaemon, config: Config) -> N
 
 def test_driver_counted_seq_gap_is_a_fault_and_frame_skips_are_not(make_daemon: MakeDaemon) -> None:
     d, fake, _ = make_daemon()
-    fake.sensors.gap_faults = 0
+    fake.sensors.gap_faults = 0  # reported (hal/sensorboard reports it once a gap happened, plus last_gap)
 
     async def go() -> str:
         await d.open()

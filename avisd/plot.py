@@ -405,6 +405,17 @@ def plot_mose_scatter(
     axs = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
     pairs = ((0, 1), (0, 2), (1, 2))
     rng = np.random.default_rng(0)
+    band = 0.06 * none_mm  # "nothing" (the filtered reading at none_mm) is drawn as a jittered band above
+    top = none_mm + 2 * band
+
+    def shown(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        nothing = v >= none_mm - 0.5
+        jitter = rng.uniform(-0.35, 0.35, len(v)) * band
+        return np.where(nothing, none_mm + band + jitter, v)
+
+    def edge(v: float) -> float:
+        return top if v >= none_mm else v
+
     conds = [c for c in CONDITION_COLOURS if c in set(samples.condition.tolist())]
     for c in conds:
         sel = np.flatnonzero(samples.condition == c)
@@ -412,31 +423,42 @@ def plot_mose_scatter(
             sel = rng.choice(sel, max_points, replace=False)
         for ax, (p, q) in zip(axs, pairs, strict=True):
             ax.scatter(
-                samples.x[sel, p], samples.x[sel, q], s=4, alpha=0.5, color=CONDITION_COLOURS[c], label=c
+                shown(samples.x[sel, p]),
+                shown(samples.x[sel, q]),
+                s=4,
+                alpha=0.5,
+                color=CONDITION_COLOURS[c],
+                label=c,
             )
     for ax, (p, q) in zip(axs, pairs, strict=True):
         for k, box in windows.items():
             (x0, x1), (y0, y1) = box[p], box[q]
+            colour = OM_COLOURS.get(k, "0.3")
             ax.add_patch(
                 Rectangle(
-                    (x0, y0),
-                    x1 - x0,
-                    y1 - y0,
-                    fill=False,
-                    lw=1.5,
-                    ls="--",
-                    edgecolor=OM_COLOURS.get(k, "0.3"),
+                    (x0, y0), edge(x1) - x0, edge(y1) - y0, fill=False, lw=1.5, ls="--", edgecolor=colour
                 )
             )
-            ax.text(x0 + 3, y1 - 3, f"OM {k}", fontsize=7, color=OM_COLOURS.get(k, "0.3"), va="top")
-        pad = 0.04 * none_mm
-        ax.set_xlim(-pad, none_mm + pad)
-        ax.set_ylim(-pad, none_mm + pad)
-        ax.set_xlabel(f"filtered ir{p} (mm; {none_mm:g} = nothing)")
+            ax.annotate(
+                f"OM {k}",
+                (x0, edge(y1)),
+                xytext=(3, -3),
+                textcoords="offset points",
+                fontsize=7,
+                color=colour,
+                va="top",
+            )
+        ax.set_xlim(-band / 2, top)
+        ax.set_ylim(-band / 2, top)
+        ticks = [t for t in np.arange(0.0, none_mm, 100.0)] + [none_mm + band]
+        labels = [f"{t:g}" for t in ticks[:-1]] + ["none"]
+        ax.set_xticks(ticks, labels)
+        ax.set_yticks(ticks, labels)
+        ax.axvline(none_mm, color="0.85", lw=0.6)
+        ax.axhline(none_mm, color="0.85", lw=0.6)
+        ax.set_xlabel(f"filtered ir{p} (mm)")
         ax.set_ylabel(f"filtered ir{q} (mm)")
-        ax.axvline(none_mm, color="0.8", lw=0.6)
-        ax.axhline(none_mm, color="0.8", lw=0.6)
-    axs[0].legend(fontsize=7, markerscale=3, loc="lower left")
+    axs[0].legend(fontsize=7, markerscale=3, loc="lower right")
     axs[0].set_title(
         title or "MoSe calibration (Fig. 4(a)): labelled IR data and fitted OM windows",
         fontsize=10,

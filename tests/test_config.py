@@ -165,3 +165,17 @@ def test_config_init_refuses_to_overwrite(tmp_path: Path, capsys: pytest.Capture
 def test_config_reference_prints_the_reference(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["config", "reference"]) == 0
     assert capsys.readouterr().out == config.reference_toml()
+
+
+def test_run_with_a_bad_config_exits_2_naming_the_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[interlock]\nmax_step_rad = -1.0\n")
+    assert main(["run", "--config", str(bad)]) == 2
+    assert capsys.readouterr().err == f"{bad}: interlock.max_step_rad: must be in 0.001..1.0, got -1.0\n"
+
+
+def test_run_with_a_missing_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--config", str(tmp_path / "none.toml")]) == 2
+    assert capsys.readouterr().err.endswith("none.toml: no such file\n")

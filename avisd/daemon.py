@@ -139,6 +139,7 @@ class Daemon:
         self._sup = SupervisorState()
         self._stop_event = asyncio.Event()
         self._opened = False
+        self._hal_claimed = False  # set just before the first device is touched
         self._closed = False
         self._bus_open = False
         self._bus_open_error = ""
@@ -193,6 +194,7 @@ class Daemon:
             await self._server.start()
         self._worker = BusWorker()
         self._opened_at_s = self.clock.now()
+        self._hal_claimed = True
         state = self.hal.magnets.open()
         self._log.info("magnets_claimed", front=state.on[0], hind=state.on[1])
         await self._open_bus(self.config.loop.open_deadline_s)
@@ -258,7 +260,7 @@ class Daemon:
             if self._watchdog_armed:
                 ok, _ = await self._bus(self.hal.servos.set_watchdog, False, deadline_s=deadline_s)
                 self._watchdog_armed = not ok
-        if self._opened:
+        if self._hal_claimed:
             try:
                 await asyncio.wait_for(self.hal.sensors.stop(), deadline_s)
             except (TimeoutError, HalError) as exc:

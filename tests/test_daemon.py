@@ -19,7 +19,7 @@ from structlog.testing import capture_logs
 from avisd.busworker import BusWorker
 from avisd.commands.run import run_daemon
 from avisd.config import Config
-from avisd.control import INVALID_PARAMS, METHOD_NOT_FOUND, REFUSED, RequestError
+from avisd.control import INVALID_PARAMS, METHOD_NOT_FOUND, REFUSED, ControlSocketError, RequestError
 from avisd.daemon import Daemon
 from avisd.records import TickRecord
 from avisd.sdnotify import Notifier
@@ -663,3 +663,20 @@ def test_open_retries_a_transient_comm_error(make_daemon: MakeDaemon) -> None:
     run(open_and_run(d, 2))
     assert d.mode.value == "HOLD"
     assert fake.servos.names().count("open") == 2
+
+
+def test_control_socket_failure_exits_before_any_device_is_touched(
+    make_daemon: MakeDaemon, tmp_path: Path
+) -> None:
+    d, fake, _ = make_daemon(socket_path=str(tmp_path / "missing-dir" / "ctl.sock"))
+
+    async def go() -> None:
+        try:
+            await d.open()
+        finally:
+            await d.close()
+
+    with pytest.raises(ControlSocketError):
+        run(go())
+    assert not fake.magnets.opened and not fake.magnets.closed
+    assert fake.servos.calls == []

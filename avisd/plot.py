@@ -50,6 +50,13 @@ CONDITION_COLOURS: dict[str, str] = {
     "minus45": "#f781bf",
 }
 EM_BLUE = "#1f4fbf"
+MODE_COLOURS: dict[str, str] = {
+    "RUN": "#a6dba0",
+    "HOLD": "#d9d9d9",
+    "STOPPING": "#fee08b",
+    "ESTOP": "#fdae61",
+    "FAULT": "#f46d43",
+}
 
 
 class PlotUnavailable(RuntimeError):
@@ -179,7 +186,7 @@ def plot_run(
     has_side = bool(pts)
     sisn = [sisn_columns(names, k) for k in range(4)]
 
-    heights = [1.2] + [1.0] * 4 + [0.7] * 6 + [0.8]
+    heights = [0.3, 1.2] + [1.0] * 4 + [0.7] * 6 + [0.8]
     n_rows = len(heights)
     fig = _figure(13.0, 14.0 + (4.5 if has_side else 0.0))
     outer = fig.add_gridspec(2 if has_side else 1, 1, height_ratios=[sum(heights), 6.0] if has_side else None)
@@ -189,8 +196,22 @@ def plot_run(
         axes.append(fig.add_subplot(grid[r], sharex=axes[0] if axes else None))
     x = np.asarray(a["tick"], dtype=np.float64)
 
-    # OM
+    # Supervisor mode (the controller only runs, and the trace only exists, in RUN)
     ax = axes[0]
+    modes = np.char.decode(np.asarray(a["mode"]).astype("S8"), "ascii", "replace")
+    changes = np.flatnonzero(np.concatenate(([True], modes[1:] != modes[:-1])))
+    for n, start in enumerate(changes.tolist()):
+        end = int(changes[n + 1]) if n + 1 < len(changes) else len(x)
+        m = str(modes[start])
+        ax.broken_barh([(x[start], x[end - 1] - x[start] + 1)], (0, 1), facecolors=MODE_COLOURS.get(m, "0.6"))
+        if (end - start) > 0.04 * len(x):
+            ax.text(x[start], 0.5, f" {m}", fontsize=7, va="center", ha="left")
+    ax.set_yticks([])
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("mode", rotation=0, labelpad=16)
+
+    # OM
+    ax = axes[1]
     om = _col(a, "mose.om")
     segs = om_segments(om) if om is not None else []
     if om is not None:
@@ -203,7 +224,7 @@ def plot_run(
 
     # SISN0..3
     for k in range(4):
-        ax = axes[1 + k]
+        ax = axes[2 + k]
         cols = sisn[k]
         if cols:
             img = np.stack([np.nan_to_num(np.asarray(a[c], dtype=np.float64)) for c in cols])
@@ -225,7 +246,7 @@ def plot_run(
 
     # M0..M5
     for i, j in enumerate(JOINT_NAMES):
-        ax = axes[5 + i]
+        ax = axes[6 + i]
         mn = _col(a, f"mn.{j}")
         goal = _col(a, f"goal.{j}_rad")
         present = _col(a, f"present.{j}_rad")
@@ -239,7 +260,7 @@ def plot_run(
         ax.tick_params(axis="y", labelsize=7)
 
     # Gait diagram
-    ax = axes[11]
+    ax = axes[12]
     for row, foot in enumerate(("front", "hind")):
         on = _col(a, f"magnet.{foot}")
         if on is None:
@@ -260,7 +281,7 @@ def plot_run(
         for ax in axes:
             ax.axvspan(x[s], x[min(e, len(x) - 1)], color=OM_COLOURS.get(k, "0.5"), alpha=0.12, lw=0)
             ax.axvline(x[s], color=OM_COLOURS.get(k, "0.5"), ls="--", lw=1.0)
-        axes[0].annotate(
+        axes[1].annotate(
             OM_LABELS.get(k, f"OM {k}"),
             (x[s], 5.3),
             fontsize=7,

@@ -384,6 +384,16 @@ class Centreline:
         normal = np.array([-t[2], 0.0, t[0]])  # tangent turned +90 deg in the x-z plane
         return point, t, normal
 
+    def project_s(self, points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Arc length of the nearest centreline point for each of (k, 3) points."""
+        ab = self.b_m - self.a_m  # (n, 3)
+        rel = points_m[:, None, :] - self.a_m[None, :, :]  # (k, n, 3)
+        u = np.clip(np.einsum("knj,nj->kn", rel, ab) / (self.length_m**2), 0.0, 1.0)
+        dist2 = np.sum((rel - ab[None, :, :] * u[:, :, None]) ** 2, axis=2)
+        i = np.argmin(dist2, axis=1)
+        rows = np.arange(len(points_m))
+        return np.asarray(self.s0_m[i] + u[rows, i] * self.length_m[i], dtype=np.float64)
+
     def project(self, p_m: NDArray[np.float64]) -> tuple[float, float]:
         """(arc length of the nearest centreline point, signed offset along the crown normal there)."""
         ab = self.b_m - self.a_m

@@ -51,6 +51,7 @@ FALL_NO_CONTACT_S = 0.5
 STUCK_S = 120.0
 STUCK_PROGRESS_MM = 10.0
 CONTACT_DIST_M = 0.0005
+PROGRESS_EVERY_CHUNKS = 15
 
 
 @dataclass(frozen=True)
@@ -155,6 +156,7 @@ class SimWorld:
         self._frame_step = -1
         self._frame: SensorFrame | None = None
         self._steps = 0
+        self._chunks = 0
         # Per-physics-step caches (invalidated by the step counter; place() resets them).
         self._gaps_cache: NDArray[np.float64] | None = None
         self._gaps_step = -1
@@ -214,9 +216,11 @@ class SimWorld:
         t = self.sim_time_s
         if any(self.feet_in_contact()):
             self._last_contact_s = t
-        progress = self.distance_mm()
-        if progress > self._best_mm + STUCK_PROGRESS_MM:
-            self._best_mm, self._best_s = progress, t
+        self._chunks += 1
+        if self._chunks % PROGRESS_EVERY_CHUNKS == 0:  # "stuck" needs 120 s resolution, not one tick
+            progress = self.distance_mm()
+            if progress > self._best_mm + STUCK_PROGRESS_MM:
+                self._best_mm, self._best_s = progress, t
 
     def _torque_off(self, j: int) -> None:
         self.torque_on[j] = False
@@ -437,8 +441,7 @@ class SimWorld:
     def _feet_s_m(self) -> NDArray[np.float64]:
         if self._feet_s_step == self._steps and self._feet_s_cache is not None:
             return self._feet_s_cache
-        xpos = self.data.xpos
-        out = np.array([self.line.project(xpos[b])[0] for b in self._foot_body])
+        out = self.line.project_s(self.data.xpos[self._foot_body])
         self._feet_s_cache, self._feet_s_step = out, self._steps
         return out
 
@@ -460,15 +463,13 @@ class SimWorld:
             if n == 0:
                 return (False, False)
             geoms = d.contact.geom[:n]
-            close = d.contact.dist[:n] <= CONTACT_DIST_M
-            res = [False, False]
-            for side in (0, 1):
-                foot = self._geom_foot[geoms[:, side]]
-                other_pipe = self._is_pipe[geoms[:, 1 - side]]
-                for k in (0, 1):
-                    if np.any(close & other_pipe & (foot == k)):
-                        res[k] = True
-            return (res[0], res[1])
+            g0, g1 = geoms[:, 0], geoms[:, 1]
+            # The foot (0 front, 1 hind, -1 none) of each contact whose other geom is a pipe.
+            foot = np.where(
+                self._is_pipe[g1], self._geom_foot[g0], np.where(self._is_pipe[g0], self._geom_foot[g1], -1)
+            )
+            foot = foot[d.contact.dist[:n] <= CONTACT_DIST_M]
+            return (bool(np.any(foot == 0)), bool(np.any(foot == 1)))
 
     def feet_attached(self) -> tuple[bool, bool]:
         """Magnet on and the air gap under the sole centre within attach_gap_mm."""

@@ -133,14 +133,20 @@ class ControllerSettings:
     # --- AN (roll adaptation, neural.md 6.7; sign calibrated in hal/sim: + roll = right side down)
     an_leak: float = field(default=0.995, metadata=_m("leak of the AN integrator neuron", min=0.0, max=1.0))
     an_gain: float = field(
-        default=0.002,
+        default=0.0005,
         metadata=_m(
             "AN integration gain per tick on filtered roll (+: step toward the crown)", min=-1.0, max=1.0
         ),
     )
     an_limit_rad: float = field(
-        default=0.03,
-        metadata=_m("AN output limit = largest crab yaw on M0/M5 per cycle", "rad", min=0.0, max=0.5),
+        default=0.005,
+        metadata=_m(
+            "AN output limit = largest crab yaw on M0/M5 per CPG cycle (0.005 rad: 1.5 mm sideways per step;"
+            " in the sim 0.006 already tips 1 of 10 trials off a 10 deg start)",
+            "rad",
+            min=0.0,
+            max=0.5,
+        ),
     )
     m3_gain: float = field(
         default=0.0,

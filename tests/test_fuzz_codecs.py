@@ -1,4 +1,4 @@
-"""Fuzzing the wire codecs: random and mutated byte streams give frames, counted rejects or resync, never raise.
+"""Fuzzing the wire codecs: random and mutated bytes give frames, counted rejects or resync, never raise.
 
 Rules:
 - Sensor board (hal/sensorboard/codec.py): `FrameDecoder.feed` is the streaming decoder; it must never
@@ -12,6 +12,7 @@ Rules:
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 from hypothesis import HealthCheck, given, settings
@@ -174,19 +175,15 @@ def stream_decode(buf: bytearray) -> tuple[list[p2.Status], int]:
 @given(data=st.binary(max_size=2048))
 def test_p2_strict_decoders_raise_only_packet_error(data):
     for decode in (p2.decode_status, p2.decode_instruction):
-        try:
+        with contextlib.suppress(p2.PacketError):
             decode(data)
-        except p2.PacketError:
-            pass
 
 
 @FUZZ
 @given(data=st.binary(max_size=512), length=st.integers(1, 64))
 def test_p2_fast_sync_decoder_raises_only_packet_error(data, length):
-    try:
+    with contextlib.suppress(p2.PacketError):
         p2.decode_fast_sync_status(data, length)
-    except p2.PacketError:
-        pass
 
 
 @FUZZ

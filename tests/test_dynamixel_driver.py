@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hal.dynamixel import control_table as ct
-from hal.dynamixel.driver import DynamixelServoBus, eeprom_differences
+from hal.dynamixel.driver import DynamixelServoBus, ExclusivePortHandler, eeprom_differences
 from hal.errors import ConfigMismatch, DeviceMissing, SafetyRefused
 from hal.ports import JOINT_NAMES
 from hal.settings import DEFAULT_JOINTS, DynamixelSettings
@@ -35,8 +35,8 @@ def clock() -> ManualClock:
 
 @pytest.fixture(autouse=True)
 def _short_gil_switch() -> Iterator[None]:
-    # The SDK busy-waits holding the GIL; the emulator thread answering it needs the GIL within the
-    # SDK's few-ms timeout, so hand the GIL over more often than the 5 ms default (test process only).
+    # The SDK busy-waits holding the GIL; the emulator thread answering it needs the GIL soon, so hand
+    # the GIL over more often than the 5 ms default (test process only).
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.0001)
     yield
@@ -50,16 +50,21 @@ def emulator(clock: ManualClock) -> Iterator[DynamixelEmulator]:
     emu.stop()
 
 
-# The SDK's reply timeout is 2 * latency + 2 ms; 4 ms of latency keeps a loaded 2-core CI machine from
-# timing out replies the emulator thread is merely slow to send (1 ms is what the U2D2 runs with).
-TEST_LATENCY_MS = 4
+# The SDK's reply timeout is 2 * latency + 2 ms. On the robot the latency is 1 ms (udev rule); here the
+# "servo" is a Python thread that a loaded 2-core machine may not schedule for tens of ms, so the tests
+# give the SDK a 50 ms latency (about 100 ms timeouts): a timeout in a test then means a missing reply.
+TEST_LATENCY_MS = 50
+
+
+def slow_port(port: str, latency_ms: float) -> ExclusivePortHandler:
+    return ExclusivePortHandler(port, TEST_LATENCY_MS)
 
 
 def make_bus(
     emulator: DynamixelEmulator, clock: ManualClock, joints=DEFAULT_JOINTS, **kw
 ) -> DynamixelServoBus:
-    settings = DynamixelSettings(port=emulator.path, latency_timer_ms=TEST_LATENCY_MS, **kw)
-    return DynamixelServoBus(settings, joints, clock)
+    settings = DynamixelSettings(port=emulator.path, **kw)
+    return DynamixelServoBus(settings, joints, clock, port_handler_factory=slow_port)
 
 
 @pytest.fixture
@@ -72,7 +77,7 @@ def bus(emulator: DynamixelEmulator, clock: ManualClock) -> Iterator[DynamixelSe
 
 def make_bus_at(port: str, clock: ManualClock) -> DynamixelServoBus:
     return DynamixelServoBus(
-        DynamixelSettings(port=port, latency_timer_ms=TEST_LATENCY_MS), DEFAULT_JOINTS, clock
+        DynamixelSettings(port=port), DEFAULT_JOINTS, clock, port_handler_factory=slow_port
     )
 
 

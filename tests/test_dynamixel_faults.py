@@ -14,8 +14,7 @@ from hal.dynamixel.driver import DynamixelServoBus
 from hal.errors import CommError, DeviceFault, DeviceMissing
 from hal.settings import DEFAULT_JOINTS, DynamixelSettings
 from hal.sim.emulators.dynamixel import DynamixelEmulator
-
-TEST_LATENCY_MS = 4  # see tests/test_dynamixel_driver.py
+from tests.test_dynamixel_driver import slow_port  # ~100 ms SDK timeouts: see there why
 
 
 class ManualClock:
@@ -51,7 +50,7 @@ def emulator(clock: ManualClock) -> Iterator[DynamixelEmulator]:
 @pytest.fixture
 def bus(emulator: DynamixelEmulator, clock: ManualClock) -> Iterator[DynamixelServoBus]:
     b = DynamixelServoBus(
-        DynamixelSettings(port=emulator.path, latency_timer_ms=TEST_LATENCY_MS), DEFAULT_JOINTS, clock
+        DynamixelSettings(port=emulator.path), DEFAULT_JOINTS, clock, port_handler_factory=slow_port
     )
     b.open()
     yield b
@@ -89,7 +88,7 @@ def test_bad_crc_reply_recovers_on_the_next_read(bus, emulator):
 
 
 def test_slow_reply_is_a_timeout_and_recovers(bus, emulator):
-    emulator.servo(5).slow_reply_s = 0.05  # beyond the ~10 ms SDK timeout at latency 4 ms
+    emulator.servo(5).slow_reply_s = 0.3  # beyond the ~100 ms timeout the tests give the SDK
     with pytest.raises(CommError, match=r"no status packet|Incorrect status packet"):
         bus.read()
     emulator.servo(5).slow_reply_s = 0.0
@@ -239,7 +238,7 @@ def test_open_clears_a_watchdog_left_tripped_by_a_previous_process(emulator, clo
         for s in emulator.servos.values():
             s.table[ct.BUS_WATCHDOG.address] = ct.WATCHDOG_TRIPPED_RAW
     bus = DynamixelServoBus(
-        DynamixelSettings(port=emulator.path, latency_timer_ms=TEST_LATENCY_MS), DEFAULT_JOINTS, clock
+        DynamixelSettings(port=emulator.path), DEFAULT_JOINTS, clock, port_handler_factory=slow_port
     )
     bus.open()
     assert {s.get(ct.BUS_WATCHDOG) for s in emulator.servos.values()} == {0}

@@ -64,6 +64,30 @@ def test_fit_generalises_to_fresh_samples_of_the_same_conditions() -> None:
     assert (classify(table, fresh.x) == fresh.om).mean() >= 0.98  # type: ignore[arg-type]
 
 
+def test_a_few_dropout_tails_do_not_drag_a_boundary_toward_the_next_condition() -> None:
+    rng = np.random.default_rng(2)
+    n = 2000
+    flange = _cluster(rng, ((60.0, 140.0), None, (50.0, 90.0)), n)
+    flange[:10, 0] = 190.0  # 0.5 %: filter tails after IR dropouts
+    normal = _cluster(rng, ((200.0, 300.0), None, (50.0, 90.0)), n)
+    x = np.concatenate([flange, normal])
+    om = np.array([5] * n + [1] * n)
+    robust = fit_windows(x, om, none_mm=NONE, edge_quantile=0.01)[5][0][1]
+    naive = fit_windows(x, om, none_mm=NONE, edge_quantile=0.0)[5][0][1]
+    assert 160.0 < robust < 180.0  # the middle of the gap between the cores (140 | 200)
+    assert naive > 190.0  # pulled to the middle of 190 | 200 by ten samples
+
+
+def test_margin_cap_keeps_windows_near_the_data() -> None:
+    rng = np.random.default_rng(3)
+    x = np.concatenate([_cluster(rng, TRUTH["normal"], 300), _cluster(rng, TRUTH["minus45"], 300)])
+    om = np.array([1] * 300 + [4] * 300)
+    box = fit_windows(x, om, none_mm=NONE, margin_mm=20.0)[4]
+    assert box[0] == (NONE - 20.0, NONE)  # "sees nothing ahead", not "don't care"
+    assert box[2][1] == pytest.approx(250.0 + 20.0, abs=1.0)  # 20 mm beyond the farthest reading
+    assert 90.0 < box[2][0] < 150.0  # below: the middle of the gap to the crawl readings
+
+
 def test_confusion_rows_are_conditions_and_columns_oms() -> None:
     cal = calibrate(samples_from_arrays(_synthetic()), seed=0)
     assert cal.conditions == tuple(CONDITIONS)

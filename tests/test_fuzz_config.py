@@ -76,9 +76,7 @@ scalars = st.one_of(
 )
 values = st.recursive(
     scalars,
-    lambda inner: st.one_of(
-        st.lists(inner, max_size=5), st.dictionaries(names, inner, max_size=5)
-    ),
+    lambda inner: st.one_of(st.lists(inner, max_size=5), st.dictionaries(names, inner, max_size=5)),
     max_leaves=20,
 )
 documents = st.dictionaries(st.one_of(st.sampled_from(sorted(REFERENCE)), names), values, max_size=8)

@@ -6,10 +6,10 @@ Rules:
 - Update order inside a tick: MoSe (OM[t] from the filtered IR and the SISN reset states at t-1), LoCo
   (SPN, CPG, VRN, IK, AN), IPN, SISN (enabled by OM[t]), AUN (AU0 reads the SISN states at t, the other
   layers their predecessor at t-1, eq. 1), MN selection (LoCo when OM = 1, else the AU4 gates).
-- Magnets: the MN layer never commands both feet off and releases a foot only when the other foot was
-  commanded on in the previous tick AND its inductive sensor reports steel (so every switch has double
-  support, and a foot that did not land is never relied on). In OM 1 the CPG waits in the double-support
-  window until that holds (touch-down wait), pressing the landed foot down.
+- Magnets: the MN layer never commands both feet off, and releases a foot only while the other foot's
+  magnet is on (obs.magnet_on, as driven after the last tick's interlock) AND its inductive sensor reports
+  steel, so every switch has double support and a foot that did not land is never relied on. In OM 1
+  the CPG waits in the double-support window until that holds (touch-down wait), pressing that foot down.
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 
@@ -133,12 +133,14 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
             om, refractory = 1, s.mose_refractory_ticks
     entering = state.om == 1 and om != 1
+    leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
+    start_rad = state.mn if leaving else state.start_rad
 
     # ---------------------------------------------------------------- LoCo
     speed = state.speed + s.spn_speed_gain * ((s.sp_crawl if om == 1 else 0.0) - state.speed)
     roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
     st0, st1 = obs.steel.tolist()
-    f0, h0 = state.em
+    f0, h0 = obs.magnet_on  # what the magnets actually do (the interlock may have refused a release)
     front_holds, hind_holds = f0 and st0 > 0.5, h0 and st1 > 0.5
     o1, o2 = cpg_step(state.o1, state.o2, lp.cpg_w11, lp.cpg_w12)
     fr, hr = magnets(o2 / lp.cpg_amp, s.em_overlap)
@@ -166,7 +168,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     yaw = -an * (1.0 - u) if an > 0.0 else an * u  # M0; M5 = -M0 keeps the front foot along the pipe
     bump = swing_lift(x2, s.em_overlap, 1.0)  # +0..1 while the front swings, -0..1 while the hind swings
     m3 = max(-s.m3_limit_rad, min(s.m3_limit_rad, s.m3_gain * roll_db * bump))
-    blend = min(1.0, state.blend + 1.0 / s.start_blend_ticks)
+    blend = min(1.0, (0.0 if leaving else state.blend) + 1.0 / s.start_blend_ticks)
     home = lp.home
 
     # ---------------------------------------------------------------- IPN
@@ -220,7 +222,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # ---------------------------------------------------------------- MN
     if om == 1:
         b = blend
-        st = state.start_rad.tolist()
+        st = start_rad.tolist()
         loco_q = (home[0] + yaw, m1, m2, home[3] + m3, m4, home[5] - yaw)
         q = np.array([(1.0 - b) * st[i] + b * loco_q[i] for i in range(6)])
         f_req, h_req = magnets(x2, s.em_overlap)
@@ -263,7 +265,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         an=an,
         td=td,
         blend=blend,
-        start_rad=state.start_rad,
+        start_rad=start_rad,
         lp3=lp3,
         lp4=lp4,
         sisn_s=s_new,

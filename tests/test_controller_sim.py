@@ -52,7 +52,7 @@ def crawl(roll_deg: float, ticks: int):
             steel=np.array([float(x) for x in f.steel]),
             roll_rad=f.roll_rad,
             joint_rad=world.present_rad(),
-            magnet_on=(True, True),
+            magnet_on=(bool(world.magnet_on[0]), bool(world.magnet_on[1])),
         )
         st, cmd, _ = c.step(p, st, obs)
         both_off += not any(cmd.magnet_on)

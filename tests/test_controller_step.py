@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -11,21 +13,25 @@ from controller.params import SISN_NEURONS
 P = c.load_params()
 
 
-def obs(ir=(0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0), steel=(1.0, 1.0), roll=0.0) -> c.Obs:
+def obs(ir=(0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0), steel=(1.0, 1.0), roll=0.0, magnets=(True, True)) -> c.Obs:
     return c.Obs(
         ir_mm=np.array(ir, dtype=float),
         steel=np.array(steel, dtype=float),
         roll_rad=roll,
         joint_rad=P.joint_home.copy(),
-        magnet_on=(True, True),
+        magnet_on=magnets,
     )
 
 
-def run(observations, state=None):
-    s = state if state is not None else c.initial_state(P, P.joint_home)
+def run(observations, state=None, params=None):
+    """Step through observations, feeding each command's magnets back as the next obs.magnet_on."""
+    p = params if params is not None else P
+    s = state if state is not None else c.initial_state(p, p.joint_home)
     out = []
+    mag = (True, True)
     for o in observations:
-        s, cmd, tr = c.step(P, s, o)
+        s, cmd, tr = c.step(p, s, replace(o, magnet_on=mag))
+        mag = cmd.magnet_on
         out.append((s, cmd, tr))
     return out
 
@@ -78,22 +84,30 @@ def test_state_names_describe_every_sisn_state():
 
 def test_magnets_are_never_both_off_over_many_cpg_cycles():
     rng = np.random.default_rng(1)
-    s = c.initial_state(P, P.joint_home)
-    for _ in range(3000):  # 20 CPG cycles, with flickering steel sensors
-        steel = (float(rng.random() > 0.1), float(rng.random() > 0.1))
-        s, cmd, _ = c.step(P, s, obs(steel=steel))
+    flicker = [obs(steel=(float(rng.random() > 0.1), float(rng.random() > 0.1))) for _ in range(3000)]
+    for _, cmd, _ in run(flicker):  # 20 CPG cycles, with flickering steel sensors
         assert any(cmd.magnet_on)
 
 
 def test_a_foot_is_released_only_while_the_other_holds_on_steel():
-    s = c.initial_state(P, P.joint_home)
-    prev = s.em
-    for t in range(1500):
-        steel = (1.0, 0.0 if 400 < t < 700 else 1.0)  # the hind foot loses steel for 10 s
-        s, cmd, _ = c.step(P, s, obs(steel=steel))
+    observations = [obs(steel=(1.0, 0.0 if 400 < t < 700 else 1.0)) for t in range(1500)]
+    prev = (True, True)
+    released = 0
+    for o, (_, cmd, _) in zip(observations, run(observations), strict=True):
         if prev[0] and not cmd.magnet_on[0]:  # the front was released this tick
-            assert prev[1] and steel[1] == 1.0
+            assert prev[1] and o.steel[1] == 1.0
+            released += 1
         prev = cmd.magnet_on
+    assert released >= 5
+
+
+def test_crawling_waits_in_double_support_while_the_landed_foot_finds_no_steel():
+    observations = [obs()] * 200 + [obs(steel=(1.0, 0.0))] * 300
+    out = run(observations)
+    tail = [cmd.magnet_on for _, cmd, _ in out[260:]]
+    assert all(m[0] for m in tail)  # the front is never released onto a hind foot without steel
+    assert all(m[1] for m in tail)  # and the hind magnet stays on, pulling it in
+    assert len({round(s.o1, 9) for s, _, _ in out[260:]}) == 1  # the CPG waits
 
 
 def test_crawling_mode_follows_the_cpg_and_alternates_the_feet():
@@ -105,12 +119,7 @@ def test_crawling_mode_follows_the_cpg_and_alternates_the_feet():
 
 
 def _om_trace(params: c.Params, observations) -> list[float]:
-    s = c.initial_state(params, params.joint_home)
-    oms = []
-    for o in observations:
-        s, _, tr = c.step(params, s, o)
-        oms.append(tr["mose.om"])
-    return oms
+    return [tr["mose.om"] for _, _, tr in run(observations, params=params)]
 
 
 def test_mose_does_not_switch_on_a_condition_shorter_than_the_persistence():
@@ -181,3 +190,12 @@ def test_an_output_follows_the_sign_of_roll(roll):
     out = run([obs(roll=roll)] * 200)
     an = out[-1][2]["loco.an.out"]
     assert np.sign(an) == np.sign(roll)
+
+
+def test_returning_to_loco_blends_from_the_last_traco_pose():
+    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 60 + [obs()] * 2000)
+    oms = [tr["mose.om"] for _, _, tr in out]
+    k = oms.index(5.0)
+    back = oms.index(1.0, k)
+    jump = np.abs(out[back][1].joint_goal_rad - out[back - 1][1].joint_goal_rad).max()
+    assert jump < 0.03

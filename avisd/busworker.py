@@ -11,6 +11,10 @@ Rules:
 - One thread, so calls never interleave on the wire. The thread is a daemon thread: a call hung in
   the kernel can never keep the process from exiting within the stop timeout.
 - Magnet and sensor-board calls never block and stay on the loop; they do not come here.
+- `inline=True` (virtual time only, chosen by `avisd sim`): calls run on the loop thread with no
+  deadline. In virtual time the "bus" is the physics engine, which cannot hang on a wire and whose
+  time does not pass while it computes; it saves two thread hand-offs per tick (about 20 % of a
+  simulated tick on this 2-core machine).
 """
 
 from __future__ import annotations
@@ -38,11 +42,14 @@ def _retrieve(fut: asyncio.Future[Any]) -> None:
 class BusWorker:
     """A single worker thread with per-call deadlines and fail-fast while a timed-out call runs."""
 
-    def __init__(self, name: str = "avisd-bus") -> None:
+    def __init__(self, name: str = "avisd-bus", *, inline: bool = False) -> None:
         self.name = name
+        self.inline = inline
         self._jobs: queue.SimpleQueue[_Job | None] = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._serve, name=name, daemon=True)
-        self._thread.start()
+        self._thread: threading.Thread | None = None
+        if not inline:
+            self._thread = threading.Thread(target=self._serve, name=name, daemon=True)
+            self._thread.start()
         self._stuck: concurrent.futures.Future[Any] | None = None
         self._stuck_name = ""
         self._closed = False
@@ -81,8 +88,10 @@ class BusWorker:
                 f"bus busy: {self._stuck_name} is still running past its deadline, {name} not run"
             )
         self._stuck = None
-        cf: concurrent.futures.Future[T] = concurrent.futures.Future()
         self.calls += 1
+        if self.inline:
+            return fn(*args)
+        cf: concurrent.futures.Future[T] = concurrent.futures.Future()
         self._jobs.put((fn, args, cf))
         fut = asyncio.wrap_future(cf)
         fut.add_done_callback(_retrieve)
@@ -100,10 +109,12 @@ class BusWorker:
             "deadline_exceeded": self.deadline_exceeded,
             "busy_refused": self.busy_refused,
             "busy": self.busy,
+            "inline": self.inline,
         }
 
     def close(self) -> None:
         """Stop the thread after the queued calls; never waits for a hung one."""
         if not self._closed:
             self._closed = True
-            self._jobs.put(None)
+            if self._thread is not None:
+                self._jobs.put(None)

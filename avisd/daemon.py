@@ -112,6 +112,7 @@ class Daemon:
         notifier: Notifier | None = None,
         socket_path: str | None = None,
         bus_deadline_s: float | None = None,
+        bus_inline: bool = False,
     ) -> None:
         self.config = config
         self.hal = hal
@@ -125,6 +126,11 @@ class Daemon:
             realtime = bool(getattr(clock, "realtime", True))
             bus_deadline_s = config.dynamixel.deadline_s if realtime else VIRTUAL_BUS_DEADLINE_S
         self._deadline_s = bus_deadline_s
+        if bus_inline and bool(getattr(clock, "realtime", True)):
+            raise ValueError(
+                "bus_inline is for virtual time only: in real time the bus must not block the loop"
+            )
+        self._bus_inline = bus_inline
         self._log = structlog.get_logger("avisd.daemon")
         self._loop = TickLoop(clock, config.loop.period_s, stats_interval_s=config.loop.tick_stats_interval_s)
         self._worker: BusWorker | None = None
@@ -192,7 +198,7 @@ class Daemon:
                 idle_timeout_s=ctl.idle_timeout_s,
             )
             await self._server.start()
-        self._worker = BusWorker()
+        self._worker = BusWorker(inline=self._bus_inline)
         self._opened_at_s = self.clock.now()
         self._hal_claimed = True
         state = self.hal.magnets.open()

@@ -144,6 +144,7 @@ class SimOptions:
     socket_path: str | None = None
     record: str | None = None
     max_sim_s: float | None = None  # safety cap on simulated time per trial (None: the scenario decides)
+    bus_thread: bool = False  # virtual time: run the servo bus in the worker thread anyway (as on the robot)
 
 
 def record_path(base: str, trial: int, trials: int) -> Path:
@@ -184,6 +185,7 @@ async def run_trial(
         notifier=Notifier(environ={}),
         socket_path=opts.socket_path,
         bus_deadline_s=bus_deadline_s,
+        bus_inline=not opts.realtime and not opts.bus_thread,
     )
     t0_s = clock.now()
     max_ticks = None if opts.max_sim_s is None else max(1, int(opts.max_sim_s / period_s))

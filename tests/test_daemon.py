@@ -680,3 +680,31 @@ def test_control_socket_failure_exits_before_any_device_is_touched(
         run(go())
     assert not fake.magnets.opened and not fake.magnets.closed
     assert fake.servos.calls == []
+
+
+def test_inline_bus_is_refused_in_real_time(config: Config, fake: FakeHal) -> None:
+    from avisd.clock import WallClock
+
+    with pytest.raises(ValueError, match="virtual time only"):
+        Daemon(config, fake.as_hal(), WallClock(), bus_inline=True, notifier=Notifier(environ={}))
+
+
+def test_inline_bus_runs_the_same_ticks_on_the_loop_thread(make_daemon: MakeDaemon) -> None:
+    d, fake, ctl = make_daemon(bus_inline=True)
+    threads: set[str] = set()
+    read = fake.servos.read
+
+    def read_where() -> Any:
+        threads.add(threading.current_thread().name)
+        return read()
+
+    fake.servos.read = read_where  # type: ignore[method-assign]
+
+    async def go() -> None:
+        await d.open()
+        await d.request("start", {})
+        await d.run(max_ticks=3)
+
+    run(go())
+    assert threads == {threading.main_thread().name}
+    assert ctl.steps == 3 and fake.servos.names().count("write_goals") == 3

@@ -43,6 +43,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--plot", metavar="PNG", default=None, help="draw the run's Fig. 10(b) panels to PNG")
     p.add_argument("--config", metavar="PATH", default=None, help="config file ([sim], [controller], ...)")
     p.add_argument("--max-sim-s", type=float, default=None, help="stop each trial after this much sim time")
+    p.add_argument(
+        "--bus-thread",
+        action="store_true",
+        help="virtual time: servo-bus calls in the worker thread as on the robot (default: inline, faster)",
+    )
     p.add_argument("--log-level", default="warning", choices=tuple(logs.LEVELS), help="log level (stderr)")
     p.set_defaults(func=_main)
 
@@ -99,6 +104,7 @@ def _main(args: argparse.Namespace) -> int:
         socket_path=args.socket,
         record=record,
         max_sim_s=args.max_sim_s,
+        bus_thread=args.bus_thread,
     )
     try:
         result = asyncio.run(simrun.run_trials(cfg, opts, build_hal=builder))

@@ -3,8 +3,11 @@
 Rules: the whole hardware path except the wires: DynamixelServoBus over the servo-bus emulator,
 SerialSensorBoard over the sensor-board emulator, GpioMagnets on gpiozero's MockFactory. The emulators
 run standalone (servos move toward their goals at profile speed, a fixed sensor scene) unless a plant
-and a sensor source are given, e.g. adapters over stream C's SimWorld. `Hal.world` is the
-`EmulatedDevices` bundle so the runner can stop the emulators and inspect them.
+and a sensor source are given. With `backing=` another Hal (e.g. `hal.sim.make_sim_hal(...)`), the
+emulators are backed by its servo bus and sensor board (hal/sim/emulators/plants.py) and its magnets
+port is used directly: `avisd sim --devices emulated`. `Hal.world` is the `EmulatedDevices` bundle
+(stop the emulators, inspect them); it forwards any other attribute to the backing world, so a runner
+that reads `hal.world.distance_mm()` works unchanged.
 """
 
 from __future__ import annotations
@@ -32,6 +35,13 @@ class EmulatedDevices:
         self.servo_bus.stop()
         self.sensor_board.stop()
 
+    def __getattr__(self, name: str) -> Any:
+        # Only reached for names EmulatedDevices lacks: ground truth of the backing world.
+        world = self.__dict__.get("world")
+        if world is None:
+            raise AttributeError(name)
+        return getattr(world, name)
+
 
 def make_emulated_hal(
     config: Any = None,
@@ -41,11 +51,18 @@ def make_emulated_hal(
     source: SensorSource | None = None,
     emulator_clock: Clock = time.monotonic,
     world: Any = None,
+    backing: Hal | None = None,
 ) -> Hal:
     dyn: DynamixelSettings = getattr(config, "dynamixel", None) or DynamixelSettings()
     sb: SensorBoardSettings = getattr(config, "sensorboard", None) or SensorBoardSettings()
     mag: MagnetSettings = getattr(config, "magnets", None) or MagnetSettings()
     joints: Mapping[str, JointSettings] = getattr(config, "joints", None) or DEFAULT_JOINTS
+    if backing is not None:
+        from hal.sim.emulators.plants import HalPlant, HalSensorSource
+
+        plant = plant or HalPlant(backing.servos, joints)
+        source = source or HalSensorSource(backing.sensors)
+        world = world if world is not None else backing.world
     bus = DynamixelEmulator(
         DynamixelEmulator.for_joints(joints, dyn), plant=plant, clock=emulator_clock
     ).start()
@@ -57,5 +74,7 @@ def make_emulated_hal(
         magnets=dataclasses.replace(mag, pin_factory="mock"),
         joints=joints,
     )
+    if backing is not None:
+        hal.magnets = backing.magnets
     hal.world = EmulatedDevices(bus, board, world)
     return hal

@@ -109,3 +109,33 @@ def test_a_servo_overload_faults_without_releasing_anything(hal):
     assert [s.torque_on for i, s in sorted(servos.items())] == [True, True, False, True, True, True]
     assert pin_history(hal, 17) == [False, True] and pin_history(hal, 27) == [False, True]
     assert torque_off_writes(hal) == []  # M2 went limp by its own Shutdown, not by a write
+
+
+def test_the_sim_world_backs_the_emulators_end_to_end():
+    from hal.sim import make_sim_hal
+
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, dynamixel=dataclasses.replace(cfg.dynamixel, latency_timer_ms=16))
+    clock = WallClock()
+    sim = make_sim_hal("straight", clock=clock.now, settings=cfg.sim, joints=cfg.joints)
+    hal = make_emulated_hal(cfg, clock=clock.now, backing=sim)
+    records: list[Any] = []
+
+    async def main() -> None:
+        d = Daemon(cfg, hal, clock, bus_deadline_s=0.2, observers=[records.append])
+        await d.open()
+        await d.request("start", {})
+        await d.run(max_ticks=45)
+        assert d.status()["mode"] == "RUN"
+        await d.close()
+
+    try:
+        run(main())
+    finally:
+        devices(hal).stop()
+    read = [r.joints.position_rad for r in records if r.joints is not None]
+    assert len(read) > 30
+    moved = max(float(abs(p - read[0]).max()) for p in read)
+    assert moved > 0.01  # the controller's goals reached the MuJoCo joints and came back over the pty
+    truth = sim.servos.read().position_rad
+    assert abs(truth - read[-1]).max() < 0.1

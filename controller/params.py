@@ -384,14 +384,17 @@ def _aun(
     au0 = f.table(f.data["au0"], "au0")
     f.no_extra(au0, ("units", "mode"), "au0")
     au1 = f.table(f.get(f.data, "au1", ""), "au1")
-    f.no_extra(au1, ("mode", "exteroceptive"), "au1")
+    f.no_extra(au1, ("mode", "exteroceptive", "W_C"), "au1")
+    for tbl_name, key in (("au1", "W_C"), ("au3", "W_E"), ("au4", "W_F")):
+        if f.table(f.get(f.data, tbl_name, ""), tbl_name).get(key) != "identity":
+            raise f.err(f"{tbl_name}.{key}", 'must be "identity" (Tab S5.x: one-to-one forwarding)')
     ext = f.table(f.get(au1, "exteroceptive", "au1"), "au1.exteroceptive")
     au2 = f.table(f.get(f.data, "au2", ""), "au2")
     f.no_extra(au2, ("units",), "au2")
     if f.get(au2, "units", "au2") != list(AU2_UNITS):
         raise f.err("au2.units", f"must be {list(AU2_UNITS)}")
-    f.no_extra(f.table(f.get(f.data, "au3", ""), "au3"), ("motor_mode", "em_mode"), "au3")
-    f.no_extra(f.table(f.get(f.data, "au4", ""), "au4"), ("mode",), "au4")
+    f.no_extra(f.table(f.get(f.data, "au3", ""), "au3"), ("motor_mode", "em_mode", "W_E"), "au3")
+    f.no_extra(f.table(f.get(f.data, "au4", ""), "au4"), ("mode", "W_F"), "au4")
 
     # Layer layout: AU0 0..17, AU1 18..35, AU2 36..43, AU3 44..51, AU4 52..59.
     starts = tuple(int(x) for x in np.cumsum((0, *AU_LAYER_SIZES[:-1])))

@@ -6,6 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import controller as c
 from controller.params import SISN_NEURONS
@@ -199,3 +201,27 @@ def test_returning_to_loco_blends_from_the_last_traco_pose():
     back = oms.index(1.0, k)
     jump = np.abs(out[back][1].joint_goal_rad - out[back - 1][1].joint_goal_rad).max()
     assert jump < 0.03
+
+
+_ir = st.sampled_from([0.0, 3.0, 30.0, 100.0, 140.0, 200.0, 300.0, 399.0])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seq=st.lists(
+        st.tuples(
+            st.tuples(_ir, _ir, _ir, _ir, _ir, _ir, _ir),
+            st.sampled_from([0.0, 1.0]),
+            st.sampled_from([0.0, 1.0]),
+        ),
+        min_size=1,
+        max_size=12,
+    ),
+    hold=st.integers(1, 120),
+)
+def test_any_sensor_sequence_keeps_exactly_one_state_per_sisn(seq, hold):
+    observations = [obs(ir=ir, steel=(s0, s1)) for ir, s0, s1 in seq for _ in range(hold)]
+    for s, cmd, _ in run(observations):
+        assert any(cmd.magnet_on)
+        for off, n in zip(P.sisn.offsets, P.sisn.counts, strict=True):
+            assert s.sisn_s[off : off + n].sum() == 1.0

@@ -88,3 +88,9 @@ def test_mode_with_an_unknown_activation_is_named(data):
 def test_settings_rule_window_inverted_is_named():
     with pytest.raises(ValueError, match="om5_ir0_min_mm"):
         load_params(ControllerSettings(om5_ir0_min_mm=300.0, om5_ir0_max_mm=100.0))
+
+
+def test_a_non_identity_forwarding_matrix_is_named(data):
+    edit(data / "aun.toml", 'W_F = "identity"', 'W_F = "diagonal10"')
+    with pytest.raises(WeightsError, match=r"aun\.toml: au4\.W_F: must be"):
+        load_params(data_dir=data)

@@ -24,7 +24,8 @@ def test_empty_file_gives_the_defaults() -> None:
 
 
 def test_repo_config_toml_is_the_generated_reference() -> None:
-    assert (REPO / "config.toml").read_text(encoding="utf-8") == config.reference_toml()
+    current = (REPO / "config.toml").read_text(encoding="utf-8") == config.reference_toml()
+    assert current, "config.toml is out of date: regenerate it with `avisd config reference > config.toml`"
 
 
 def test_repo_config_toml_loads_cleanly_to_the_defaults() -> None:

@@ -166,6 +166,9 @@ async def run_trial(
     clock = WallClock() if opts.realtime else VirtualClock()
     hal = build_hal(config, clock.now, opts.scenario, opts.seed, trial)
     world: Any = hal.world
+    devices: Any = None
+    if world is not None and not hasattr(world, "check_outcome") and hasattr(world, "world"):
+        devices, world = world, world.world  # emulated devices backed by the sim world (hal.emulated)
     if world is None:
         raise SimRunError("the HAL has no world: ground truth is needed to judge a trial")
     watch = TrialWatch(world)
@@ -207,6 +210,8 @@ async def run_trial(
         await daemon.close()
         if recorder is not None:
             recorder.close()
+        if devices is not None and callable(getattr(devices, "stop", None)):
+            devices.stop()
     elapsed_s = clock.now() - t0_s
     if interrupted:
         stopped = f"interrupted by {signal.Signals(interrupted[0]).name} after {elapsed_s:.1f} s"

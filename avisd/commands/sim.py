@@ -95,6 +95,10 @@ def _main(args: argparse.Namespace) -> int:
         print("avisd sim: --record is not available yet (avisd.telemetry is missing)", file=sys.stderr)
         return 2
     builder = simrun.sim_hal if args.devices == "direct" else simrun.emulated_hal
+    if args.devices == "emulated" and not args.realtime:
+        # The emulators move bytes over ptys in threads at wall-clock speed; virtual time would outrun them.
+        print("avisd sim: --devices emulated runs in real time (--realtime implied)", file=sys.stderr)
+        args.realtime = True
     opts = simrun.SimOptions(
         scenario=scenario,
         scenario_name=getattr(scenario, "name", name),

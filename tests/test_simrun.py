@@ -160,3 +160,31 @@ def test_sim_unknown_scenario_is_one_line_exit_2(capsys: pytest.CaptureFixture[s
     assert main(["sim", "no-such-pipe", "--json"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no-such-pipe" in err
+
+
+class FakeDevices:
+    """What hal.emulated puts in Hal.world: the emulators, with the sim world behind them."""
+
+    def __init__(self, world: FakeWorld) -> None:
+        self.world = world
+        self.stopped = False
+
+    def stop(self) -> None:
+        self.stopped = True
+
+
+def test_runner_judges_on_the_world_behind_emulated_devices_and_stops_them() -> None:
+    made: list[FakeDevices] = []
+
+    def build(config: Config, clock: Callable[[], float], scenario: Any, seed: int, trial: int) -> Hal:
+        hal = make_fake_hal(clock).as_hal()
+        made.append(FakeDevices(FakeWorld(clock, 0.5)))
+        hal.world = made[-1]
+        return hal
+
+    opts = SimOptions(scenario=None, scenario_name="fake", trials=1)
+    result = run(
+        run_trials(sim_config(Config()), opts, controller=FakeController(offset_rad=0.0), build_hal=build)
+    )
+    assert result["trials"][0]["outcome"] == "reached_goal"
+    assert made[0].stopped

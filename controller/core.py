@@ -241,7 +241,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         stidx[sp.owner[i]] = params.sisn_local_n[i]
     values = np.concatenate(
         (
-            [l0, l1, l2, float(om), speed, roll, o1, o2, v, an],
+            [l0, l1, l2, float(om), speed, roll, o1, o2, v, an, td],
             ipn,
             s_new,
             o_new,

@@ -131,6 +131,12 @@ class ControllerSettings:
     )
 
     # --- AN (roll adaptation, neural.md 6.7; sign calibrated in hal/sim: + roll = right side down)
+    # DEVIATION from "M3 = a" (6.7): the AN neuron drives a crab step through the yaw joints M0/M5, and the
+    # M3 term is off by default. Why (measured in hal/sim, straight pipe, 10 deg off the crown): M3 turns the
+    # free foot about the link2 axis, which runs ABOVE the sole, so the foot lands shifted one way and tilted
+    # the other and cannot seat; every M3 law tried (gain +-1/2/4 x roll, during the swing only or always)
+    # tipped the robot off within 2..7 s. Yawing the body about the held foot moves the free foot sideways
+    # with no tilt; 1.5 mm per step brings +-10 deg back under 5 deg in 38..78 s (10 of 10 trials).
     an_leak: float = field(default=0.995, metadata=_m("leak of the AN integrator neuron", min=0.0, max=1.0))
     an_gain: float = field(
         default=0.0005,

@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -199,13 +200,15 @@ async def run_trial(
         interrupted.append(signum)
         daemon.shutdown()
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    # Signal handlers only exist in the main thread (a caller running trials elsewhere keeps its own).
+    signals = (signal.SIGINT, signal.SIGTERM) if threading.current_thread() is threading.main_thread() else ()
+    for sig in signals:
         loop.add_signal_handler(sig, on_signal, sig)
     try:
         await daemon.open()
         await daemon.run(max_ticks=max_ticks, stop_when=watch.done)
     finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in signals:
             loop.remove_signal_handler(sig)
         await daemon.close()
         if recorder is not None:

@@ -9,15 +9,16 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 from collections.abc import Callable, Coroutine, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
 from avisd.clock import VirtualClock
 from avisd.config import Config
-from avisd.daemon import Daemon
-from avisd.sdnotify import Notifier
 from tests.fakes import FakeController, FakeHal, make_fake_hal
+
+if TYPE_CHECKING:
+    from avisd.daemon import Daemon
 
 SAFETY_TIMEOUT_S = 30.0
 
@@ -48,6 +49,11 @@ def make_daemon(
     config: Config, vclock: VirtualClock, fake: FakeHal
 ) -> Iterator[Callable[..., tuple[Daemon, FakeHal, FakeController]]]:
     """make_daemon(**kw) -> (daemon, fake hal, fake controller); the bus deadline is generous by default."""
+    # Imported here, not at the top: a broken daemon module then fails its own tests, not the collection
+    # of every test in the repository.
+    from avisd.daemon import Daemon
+    from avisd.sdnotify import Notifier
+
     built: list[Daemon] = []
 
     def make(**kw: Any) -> tuple[Daemon, FakeHal, FakeController]:

@@ -191,3 +191,26 @@ def test_calibrate_command_rejects_an_unknown_condition(
     a = _record_condition(tmp_path / "n.npy", "normal", np.random.default_rng(0), n=40)
     assert main(["calibrate", "mose", f"sideways={a}"]) == 2
     assert "unknown condition" in capsys.readouterr().err
+
+
+def test_sim_recording_labels_the_zone_and_the_approach(tmp_path: Path) -> None:
+    from avisd.commands.calibrate import SIM_ZONES, record_sim_conditions
+
+    files = record_sim_conditions(
+        tmp_path,
+        conditions=["minus45", "normal"],
+        ticks=40,
+        zone_positions=2,
+        approach_mm=(100.0,),
+        straight_at_mm=(400.0,),
+    )
+    labels = sorted(p.parent.name for p in files)
+    assert labels == ["minus45", "minus45", "normal", "normal"]
+    held = np.load(files[0])
+    assert len(held) == 40 and set(held["mode"].tolist()) == {b"HOLD"}
+    z1 = SIM_ZONES["minus45"][1][1]
+    assert (tmp_path / "normal" / f"exp1-minus45-{z1 + 100.0:.1f}mm.npy").exists()
+    # The -45 zone: the down sensor sees nothing; 100 mm before it, it sees the pipe.
+    zone_ir2 = np.load(tmp_path / "minus45" / f"exp1-minus45-{z1:.1f}mm.npy")["sensor.ir2_mm"]
+    approach_ir2 = np.load(tmp_path / "normal" / f"exp1-minus45-{z1 + 100.0:.1f}mm.npy")["sensor.ir2_mm"]
+    assert np.nanmedian(zone_ir2) == 0.0 and np.nanmedian(approach_ir2) > 0.0

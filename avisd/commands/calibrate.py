@@ -1,5 +1,7 @@
 """`avisd calibrate mose ...`: fit the MoSe rule thresholds from labelled recordings (paper Fig. 4).
 
+`avisd calibrate mose-record DIR`: the labelled recordings for it, from the simulation.
+
 Rules: inputs are CONDITION=PATH (a recording, or a directory of them) or a directory holding one
 sub-directory per condition; prints held-out accuracy and the confusion between conditions; writes the
 calibration TOML only when the held-out accuracy reaches --min-accuracy (or with --force). Exit codes:
@@ -13,6 +15,7 @@ import json
 import math
 import sys
 import textwrap
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +106,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     m.add_argument("--force", action="store_true", help="write --out even below --min-accuracy")
     m.add_argument("--json", action="store_true", help="print the result as one JSON object")
     m.set_defaults(func=run_mose)
+
+    r = sub.add_parser(
+        "mose-record",
+        help="record labelled MoSe data in the simulation (robot placed and held before each feature)",
+        description=textwrap.fill(
+            "Record the labelled recordings `avisd calibrate mose` needs, in the simulation: for each "
+            "condition the robot is placed (and held, controller off) at front-foot distances inside the "
+            "condition's zone before the scenario's feature (labelled with the condition) and beyond it "
+            "(labelled normal), plus positions on a straight pipe. Writes DIR/<condition>/*.npy.",
+            78,
+        ),
+    )
+    r.add_argument("outdir", type=Path, metavar="DIR")
+    r.add_argument("--config", type=Path, default=None, metavar="TOML", help="config ([sim], [joints], ...)")
+    r.add_argument(
+        "--conditions",
+        default=",".join(SIM_ZONES),
+        help="comma-separated conditions to record (default: all: %(default)s)",
+    )
+    r.add_argument("--ticks", type=int, default=60, help="ticks held per placement (default: %(default)s)")
+    r.add_argument("--seed", type=int, default=0, help="base seed of the sensor noise (default: %(default)s)")
+    r.add_argument(
+        "--log-level",
+        choices=("debug", "info", "warning", "error"),
+        default="warning",
+        help="daemon log level on stderr while recording (default: %(default)s)",
+    )
+    r.set_defaults(func=run_mose_record)
 
 
 def run_mose(args: argparse.Namespace) -> int:
@@ -205,3 +236,156 @@ def _print_report(result: Any, none_mm: float, written: str | None, plotted: str
         print(f"\nnot written: held-out accuracy below {100 * bar:.1f} % (use --force to write anyway)")
     if plotted:
         print(f"plot: {plotted}")
+
+
+# Where the simulation shows each condition: (scenario, zone of front-foot distance before the scenario's
+# feature, mm). Read off a sweep of the simulated IR readings: the flange and the +45 bevel look alike to
+# IR0 until ~110 mm (IR2 then drops on the bevel, IR1 sees the flange rim); +90 and +135 show IR1 from
+# ~400 and ~700 mm; -45 loses IR2 only within ~40 mm. Where a transition should start is the SISN
+# sequences' business (issue 5): move the zones with them.
+SIM_ZONES: dict[str, tuple[str, tuple[float, float]]] = {
+    "obstacle": ("exp1-flange", (96.0, 104.0)),
+    "plus45": ("exp1-plus45", (100.0, 115.0)),
+    "plus90": ("exp1-plus90", (200.0, 300.0)),
+    "plus135": ("exp1-plus135", (400.0, 500.0)),
+    "minus45": ("exp1-minus45", (0.0, 40.0)),
+}
+# Beyond each zone (mm past its far end), labelled normal: the approach must not trigger the transition.
+SIM_APPROACH_MM: tuple[float, ...] = (25, 28, 31, 34, 37, 40, 45, 50, 60, 75, 90, 120, 150)
+SIM_STRAIGHT_AT_MM: tuple[float, ...] = (200.0, 600.0, 1000.0, 1400.0)  # hind foot on "straight"
+SIM_ZONE_POSITIONS = 21
+
+
+def run_mose_record(args: argparse.Namespace) -> int:
+    from avisd import logs
+    from avisd.config import ConfigError, load
+    from hal.sim.scenario import ScenarioError
+
+    logs.configure(level=args.log_level, stream=sys.stderr)  # one daemon per placement: keep stdout for us
+    try:
+        conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+        from avisd.calibrate import canonical_condition
+
+        conditions = [canonical_condition(c) for c in conditions]
+        cfg = load(args.config) if args.config is not None else None
+        written = record_sim_conditions(
+            args.outdir, conditions=conditions, config=cfg, ticks=args.ticks, seed=args.seed, progress=print
+        )
+    except (ConfigError, ScenarioError, ValueError, OSError) as exc:
+        print(f"avisd calibrate: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {len(written)} recordings under {args.outdir}; next: avisd calibrate mose {args.outdir}")
+    return 0
+
+
+def record_sim_conditions(
+    outdir: Path,
+    *,
+    conditions: Sequence[str],
+    config: Any = None,
+    ticks: int = 60,
+    seed: int = 0,
+    zone_positions: int = SIM_ZONE_POSITIONS,
+    approach_mm: Sequence[float] = SIM_APPROACH_MM,
+    straight_at_mm: Sequence[float] = SIM_STRAIGHT_AT_MM,
+    progress: Callable[[str], None] | None = None,
+) -> list[Path]:
+    """Static labelled recordings in the simulation (see `mose-record`); returns the files written."""
+    import asyncio
+
+    return asyncio.run(
+        _record_all(
+            outdir, conditions, config, ticks, seed, zone_positions, approach_mm, straight_at_mm, progress
+        )
+    )
+
+
+async def _record_all(
+    outdir: Path,
+    conditions: Sequence[str],
+    config: Any,
+    ticks: int,
+    seed: int,
+    zone_positions: int,
+    approach_mm: Sequence[float],
+    straight_at_mm: Sequence[float],
+    progress: Callable[[str], None] | None,
+) -> list[Path]:
+    import dataclasses
+
+    import numpy as np
+
+    from avisd.config import Config
+    from hal.sim.scenario import ScenarioError, load_scenario
+
+    cfg = config if config is not None else Config()
+    plan: list[tuple[str, Any, float, str]] = []  # (label, scenario, hind foot at_mm, file stem)
+    for cond in conditions:
+        if cond == "normal":
+            sc = _fixed_start(load_scenario("straight"))
+            plan += [("normal", sc, at, f"straight-{at:.0f}mm") for at in straight_at_mm]
+            continue
+        name, (z0, z1) = SIM_ZONES[cond]
+        sc = _fixed_start(load_scenario(name))
+        feature_mm = sc.flanges[0].at_mm if sc.flanges else sc.segments[0].length_mm
+        span_mm = await _foot_span_mm(cfg, sc)
+        zone = np.linspace(z0, z1, max(1, zone_positions)).tolist()
+        for d in zone:
+            plan.append((cond, sc, feature_mm - d - span_mm, f"{name}-{d:.1f}mm"))
+        for e in approach_mm:
+            plan.append(("normal", sc, feature_mm - (z1 + e) - span_mm, f"{name}-{z1 + e:.1f}mm"))
+    written: list[Path] = []
+    skipped = 0
+    for k, (label, sc, at_mm, stem) in enumerate(plan):
+        out = outdir / label / f"{stem}.npy"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            await _record_held(cfg, dataclasses.replace(sc, start_mm=at_mm), out, seed + k, ticks)
+        except ScenarioError:
+            skipped += 1  # the robot cannot stand there (e.g. inside the flange): not a condition sample
+            continue
+        written.append(out)
+        if progress is not None and (k + 1) % 20 == 0:
+            progress(f"  {k + 1}/{len(plan)} placements recorded")
+    if progress is not None and skipped:
+        progress(f"  {skipped} placements skipped: the robot does not fit there")
+    return written
+
+
+def _fixed_start(sc: Any) -> Any:
+    import dataclasses
+
+    return dataclasses.replace(sc, randomize=dataclasses.replace(sc.randomize, start_mm=0.0))
+
+
+async def _foot_span_mm(cfg: Any, sc: Any) -> float:
+    """Front minus hind foot position along the pipe in the home posture (placed at the scenario's start)."""
+    from avisd.simrun import sim_hal
+
+    hal = sim_hal(cfg, lambda: 0.0, sc, 0, 0)
+    front_mm, hind_mm = hal.world.feet_s_mm()  # type: ignore[attr-defined]
+    return float(front_mm - hind_mm)
+
+
+async def _record_held(cfg: Any, sc: Any, out: Path, seed: int, ticks: int) -> None:
+    """Place the robot, hold it (controller off), record `ticks` ticks of raw sensors."""
+    from avisd.clock import VirtualClock
+    from avisd.daemon import Daemon
+    from avisd.simrun import sim_hal
+    from avisd.telemetry import Recorder
+
+    clock = VirtualClock()
+    hal = sim_hal(cfg, clock.now, sc, seed, 0)
+    rec = Recorder(
+        out,
+        meta={"scenario": sc.name, "start_mm": sc.start_mm, "seed": seed, "held": True},
+        on_full="flush",
+        start=False,
+    )
+    daemon = Daemon(cfg, hal, clock, observers=(rec,), autostart=False)
+    try:
+        await daemon.open()
+        await daemon.run(max_ticks=ticks)
+    finally:
+        await daemon.close()
+        rec.close()

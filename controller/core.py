@@ -66,6 +66,8 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
     s = np.zeros(sp.n_states)
     s[list(sp.idle_idx)] = 1.0
     none = params.settings.mose_none_mm
+    for arr in (q, s, au0 := np.zeros((2, params.aun.units.n)), o0 := np.zeros(sp.n_states)):
+        arr.flags.writeable = False
     return State(
         primed=False,
         ir_lp=(none, none, none),
@@ -80,13 +82,13 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
         an=0.0,
         td=0.0,
         blend=0.0,
-        start_rad=q.copy(),
+        start_rad=q,
         lp3=none,
         lp4=none,
         sisn_s=s,
-        sisn_o=np.zeros(sp.n_states),
-        au=np.zeros((2, params.aun.units.n)),
-        mn=q.copy(),
+        sisn_o=o0,
+        au=au0,
+        mn=q,
         em=(True, True),
     )
 
@@ -251,6 +253,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             [1.0 if em[0] else 0.0, 1.0 if em[1] else 0.0],
         )
     )
+    for arr in (s_new, o_new, au_new, q):
+        arr.flags.writeable = False  # State is immutable all the way down
     new = State(
         primed=True,
         ir_lp=(l0, l1, l2),

@@ -225,3 +225,10 @@ def test_any_sensor_sequence_keeps_exactly_one_state_per_sisn(seq, hold):
         assert any(cmd.magnet_on)
         for off, n in zip(P.sisn.offsets, P.sisn.counts, strict=True):
             assert s.sisn_s[off : off + n].sum() == 1.0
+
+
+def test_state_arrays_are_read_only():
+    s, _, _ = c.step(P, c.initial_state(P, P.joint_home), obs())
+    for arr in (s.sisn_s, s.sisn_o, s.au, s.mn, s.start_rad):
+        with pytest.raises(ValueError):
+            arr[0] = 1.0

@@ -105,6 +105,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     ir = obs.ir_mm.tolist()
     none = s.mose_none_mm
 
+    st0, st1 = obs.steel.tolist()
+    f0, h0 = obs.magnet_on  # what the magnets actually do (the interlock may have refused a release)
+    front_holds, hind_holds = f0 and st0 > 0.5, h0 and st1 > 0.5
+
     # ---------------------------------------------------------------- MoSe
     raw = [x if x > 0.0 else none for x in ir]
     if state.primed:
@@ -128,7 +132,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 break
         count = (count + 1 if new_cand == cand else 1) if new_cand else 0
         cand = new_cand
-        if cand and count >= s.mose_persist_ticks and refractory == 0:
+        # A transition starts only in double support (both feet hold on steel), never mid-swing.
+        if cand and count >= s.mose_persist_ticks and refractory == 0 and front_holds and hind_holds:
             om, cand, count = cand, 0, 0
     else:
         r0, r1 = sp.release_idx[sp.om.index(om)]
@@ -141,9 +146,6 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # ---------------------------------------------------------------- LoCo
     speed = state.speed + s.spn_speed_gain * ((s.sp_crawl if om == 1 else 0.0) - state.speed)
     roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
-    st0, st1 = obs.steel.tolist()
-    f0, h0 = obs.magnet_on  # what the magnets actually do (the interlock may have refused a release)
-    front_holds, hind_holds = f0 and st0 > 0.5, h0 and st1 > 0.5
     o1, o2 = cpg_step(state.o1, state.o2, lp.cpg_w11, lp.cpg_w12)
     fr, hr = magnets(o2 / lp.cpg_amp, s.em_overlap)
     td = state.td

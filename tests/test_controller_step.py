@@ -131,10 +131,18 @@ def test_mose_does_not_switch_on_a_condition_shorter_than_the_persistence():
     assert set(_om_trace(p, pattern)) == {1.0}
 
 
-def test_mose_switches_once_the_condition_persisted():
-    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=15))
-    oms = _om_trace(p, [obs()] * 5 + [obs(ir=(100.0, 0, 28, 4, 4, 4, 4))] * 15)
+def test_mose_switches_once_the_condition_persisted_in_double_support():
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=3))
+    oms = _om_trace(p, [obs(ir=(100.0, 0, 28, 4, 4, 4, 4))] * 3)  # the CPG starts in a double-support window
     assert oms[-2] == 1.0 and oms[-1] == 5.0
+
+
+def test_mose_waits_for_double_support_before_leaving_crawling():
+    near = obs(ir=(100.0, 0, 28, 4, 4, 4, 4))
+    out = run([obs()] * 40 + [near] * 200)  # tick 40 is mid-swing
+    k = [tr["mose.om"] for _, _, tr in out].index(5.0)
+    assert k > 40 + 15
+    assert out[k - 1][1].magnet_on == (True, True)
 
 
 def test_mose_treats_nothing_detected_as_out_of_range_not_as_near():
@@ -143,7 +151,7 @@ def test_mose_treats_nothing_detected_as_out_of_range_not_as_near():
 
 
 def test_mose_enters_obstacle_mode_and_sisn3_runs_to_completion_then_releases():
-    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 60 + [obs()] * 2000)
+    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 150 + [obs()] * 2000)
     oms = [tr["mose.om"] for _, _, tr in out]
     assert 5.0 in oms
     first5 = oms.index(5.0)
@@ -155,7 +163,7 @@ def test_mose_enters_obstacle_mode_and_sisn3_runs_to_completion_then_releases():
 
 
 def test_each_sisn_keeps_exactly_one_state_active():
-    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 60 + [obs()] * 1500)
+    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 150 + [obs()] * 1500)
     for s, _, _ in out:
         for off, n in zip(P.sisn.offsets, P.sisn.counts, strict=True):
             assert s.sisn_s[off : off + n].sum() == 1.0
@@ -195,7 +203,7 @@ def test_an_output_follows_the_sign_of_roll(roll):
 
 
 def test_returning_to_loco_blends_from_the_last_traco_pose():
-    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 60 + [obs()] * 2000)
+    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 150 + [obs()] * 2000)
     oms = [tr["mose.om"] for _, _, tr in out]
     k = oms.index(5.0)
     back = oms.index(1.0, k)

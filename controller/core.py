@@ -222,6 +222,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     au_new = au_update(
         ap.units, au_prev, fbv[ap.fb0_idx], ai_en[:n_units], fbv[ap.fb1_idx], ai_gain=gain, bias=bias
     )
+    # Anti-windup: an integration unit's range is its joint's range (the MN clips there anyway), so a target
+    # outside the limits cannot wind AU3 up while the reflex keeps pushing.
+    m3s = ap.au3_motor
+    au_new[0, m3s] = np.minimum(np.maximum(au_new[0, m3s], params.joint_min), params.joint_max)
 
     # ---------------------------------------------------------------- MN
     if om == 1:

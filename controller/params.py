@@ -249,6 +249,15 @@ def _per_sisn(f: _File, v: Any, key: str, lo: float, hi: float) -> list[float]:
     return [x, x, x, x]
 
 
+def _per_sisn_target(f: _File, v: Any, key: str, lo: float, hi: float) -> list[float | None]:
+    """Like _per_sisn, but a list entry "off" means: no connection for that SISN."""
+    if isinstance(v, list) and "off" in v:
+        if len(v) != 4:
+            raise f.err(key, f"a per-SISN list needs 4 values [SISN0..SISN3], got {len(v)}")
+        return [None if x == "off" else f.num(x, f"{key}[{i}]", lo, hi) for i, x in enumerate(v)]
+    return list(_per_sisn(f, v, key, lo, hi))
+
+
 def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
     names = tuple(f"sisn{k}" for k in range(4))
     f.no_extra(f.data, ("constants", *names), "")
@@ -443,6 +452,7 @@ def _aun(
     wrs_t = f.table(f.get(f.data, "W_E_rs", ""), "W_E_rs")
     w_rs = np.zeros((N_SISN_SEL, 6, 18))
     targeted: dict[tuple[int, str], bool] = {}
+    drives: list[dict[int, list[str]]] = [{}, {}, {}, {}]  # per SISN: action -> joints it drives
     for a, entries in wd.items():
         if a not in actions:
             raise f.err(f"W_D.{a}", f"unknown action (aun.toml [au0] units: {list(actions)})")
@@ -471,13 +481,18 @@ def _aun(
                 for sel in range(4):
                     w_in[sel, s2 + k, pos0 + s1 + j] = tp[sel]
                     w_in[sel, s2 + k, neg0 + s1 + j] = tn[sel]
+                    drives[sel].setdefault(j, []).append(unit)
                 w_in[:, n_units + s2 + k, pos0 + s1 + j] = 1.0
                 w_in[:, n_units + s2 + k, neg0 + s1 + j] = 1.0
             else:
-                tg = _per_sisn(f, v, key, lo, hi)
+                tg = _per_sisn_target(f, v, key, lo, hi)
                 for sel in range(4):
-                    w_in[sel, s2 + k, pos0 + s1 + j] = tg[sel]
-                w_in[:, n_units + s2 + k, pos0 + s1 + j] = 1.0
+                    tgt = tg[sel]
+                    if tgt is None:
+                        continue
+                    w_in[sel, s2 + k, pos0 + s1 + j] = tgt
+                    w_in[sel, n_units + s2 + k, pos0 + s1 + j] = 1.0
+                    drives[sel].setdefault(j, []).append(unit)
             targeted[(j, unit)] = True
             if a not in wrs_t or unit not in wrs_t[a]:
                 raise f.err(f"W_E_rs.{a}.{unit}", f"missing: W_D.{a}.{unit} has a target but no rate")
@@ -494,6 +509,19 @@ def _aun(
             rs = _per_sisn(f, v, key, 0.0, 0.2)
             for sel in range(4):
                 w_rs[sel, JOINTS.index(unit), j] = rs[sel]
+    # Within one state, no two actions may drive the same joint: W_D would add their targets.
+    for st_i, act_idx in enumerate(sisn.actions):
+        sel = int(sisn.owner[st_i])
+        seen: dict[str, str] = {}
+        for ai in act_idx:
+            for unit in drives[sel].get(ai, []):
+                if unit in seen:
+                    state = sisn.state_names[st_i].split(":")[0]
+                    raise WeightsError(
+                        f"sisn.toml: {state}.actions: {seen[unit]} and {actions[ai]} both drive {unit} "
+                        f'(aun.toml W_D adds their targets); set one of them "off" for SISN{sel}'
+                    )
+                seen[unit] = actions[ai]
     w_in[4] = w_in[0]
     w_rs[4] = w_rs[0]
     return AUNParams(

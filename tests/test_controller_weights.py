@@ -94,3 +94,11 @@ def test_a_non_identity_forwarding_matrix_is_named(data):
     edit(data / "aun.toml", 'W_F = "identity"', 'W_F = "diagonal10"')
     with pytest.raises(WeightsError, match=r"aun\.toml: au4\.W_F: must be"):
         load_params(data_dir=data)
+
+
+def test_two_actions_driving_one_joint_in_a_state_are_named(data):
+    edit(data / "aun.toml", 'M1 = [-1.4, "off", "off", -1.4]', "M1 = -1.4")
+    with pytest.raises(
+        WeightsError, match=r"sisn\.toml: sisn1\.s10\.actions: touch_pipe and align_reverse_rear_foot"
+    ):
+        load_params(data_dir=data)

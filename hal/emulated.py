@@ -61,7 +61,7 @@ def make_emulated_hal(
         from hal.sim.emulators.plants import HalPlant, HalSensorSource
 
         plant = plant or HalPlant(backing.servos, joints)
-        source = source or HalSensorSource(backing.sensors)
+        source = source or HalSensorSource(backing.sensors, backing.world)
         world = world if world is not None else backing.world
     bus = DynamixelEmulator(
         DynamixelEmulator.for_joints(joints, dyn), plant=plant, clock=emulator_clock
@@ -69,7 +69,9 @@ def make_emulated_hal(
     board = SensorBoardEmulator(source=source, clock=emulator_clock).start()
     hal = make_real_hal(
         clock=clock,
-        dynamixel=dataclasses.replace(dyn, port=bus.path),
+        # The "servos" are a Python thread: give the SDK its default 16 ms latency (34 ms reply timeouts),
+        # not the 1 ms of a U2D2 with the udev rule, so a busy emulator is not a missing servo.
+        dynamixel=dataclasses.replace(dyn, port=bus.path, latency_timer_ms=max(dyn.latency_timer_ms, 16)),
         sensorboard=dataclasses.replace(sb, port=board.path),
         magnets=dataclasses.replace(mag, pin_factory="mock"),
         joints=joints,
@@ -78,3 +80,25 @@ def make_emulated_hal(
         hal.magnets = backing.magnets
     hal.world = EmulatedDevices(bus, board, world)
     return hal
+
+
+def make_emulated_sim_hal(
+    scenario: Any, *, seed: int = 0, trial: int = 0, clock: Clock, config: Any = None
+) -> Hal:
+    """`avisd sim --devices emulated`: the real drivers over the emulators, backed by the sim world.
+
+    The emulators run on the daemon's clock, so the Bus Watchdog and the frame rate follow physics time.
+    Use it at wall-clock speed (`--realtime`): with a virtual clock the loop races ahead of the threads
+    that move bytes over the ptys, and sensor frames arrive late (the daemon faults them as stale).
+    """
+    from hal.sim import make_sim_hal
+
+    sim = make_sim_hal(
+        scenario,
+        seed=seed,
+        trial=trial,
+        clock=clock,
+        settings=getattr(config, "sim", None),
+        joints=getattr(config, "joints", None),
+    )
+    return make_emulated_hal(config, clock=clock, backing=sim, emulator_clock=clock)

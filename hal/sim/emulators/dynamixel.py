@@ -151,7 +151,11 @@ class EmulatedServo:
 
 
 class ServoPlant(Protocol):
-    """What moves the servos: reads goals/torque/profile from the tables, writes present values."""
+    """What moves the servos: reads goals/torque/profile from the tables, writes present values.
+
+    A plant may set `advance_before_reply = False` when advancing is costly (physics): the bus then
+    advances it between packets (every few ms) instead of before each reply.
+    """
 
     def advance(self, now_s: float, servos: Mapping[int, EmulatedServo]) -> None: ...
 
@@ -326,10 +330,10 @@ class DynamixelEmulator:
                     self._drain(master, buf)
                     self._idle.set()
                 continue
+            if master in ready:
+                self._drain(master, buf)  # answer first: a real servo replies within microseconds
             with self._lock:
                 self._tick()
-            if master in ready:
-                self._drain(master, buf)
 
     def _drain(self, master: int, buf: bytearray) -> None:
         while True:
@@ -377,7 +381,10 @@ class DynamixelEmulator:
                 continue
             del buf[:end]
             self.counters.packets += 1
-            self._tick()  # watchdog check and plant before executing, so timing is per packet
+            if getattr(self.plant, "advance_before_reply", True):
+                self._tick()  # watchdog and plant before executing, so present values are current
+            else:
+                self._check_watchdogs(self._clock())  # a costly plant (physics) advances between packets
             self._last_rx_s = self._clock()
             self._execute(master, inst)
 

@@ -16,17 +16,20 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from hal.dynamixel import control_table as ct
-from hal.ports import JOINT_NAMES, SensorBoard, ServoBus
+from hal.ports import JOINT_NAMES, SensorBoard, SensorFrame, ServoBus
 from hal.settings import JointSettings
 from hal.sim.emulators.dynamixel import EmulatedServo
 from hal.sim.emulators.sensorboard import SensorSample
 
 
 class HalPlant:
+    advance_before_reply = False  # physics is costly: the bus advances it between packets
+
     def __init__(self, servos: ServoBus, joints: Mapping[str, JointSettings]) -> None:
         self._servos = servos
         self._joints = [joints[n] for n in JOINT_NAMES]
@@ -74,15 +77,23 @@ class HalPlant:
 
 
 class HalSensorSource:
-    def __init__(self, sensors: SensorBoard) -> None:
+    """Frames from the backing board; with a `world` that has `sensor_frame(received_s)` (SimWorld) the
+    frame is taken from the physics state as the servo path last advanced it, so the sensor thread
+    never runs physics itself (two threads stepping MuJoCo would starve the frame stream)."""
+
+    def __init__(self, sensors: SensorBoard, world: Any = None) -> None:
         self._sensors = sensors
+        self._world = world if hasattr(world, "sensor_frame") else None
         self._started = False
 
     def sample(self, now_s: float) -> SensorSample:
-        if not self._started:
-            asyncio.run(self._sensors.start())  # the emulator thread has no loop of its own
-            self._started = True
-        frame = self._sensors.latest()
+        if self._world is not None:
+            frame: SensorFrame | None = self._world.sensor_frame(received_s=now_s)
+        else:
+            if not self._started:
+                asyncio.run(self._sensors.start())  # the emulator thread has no loop of its own
+                self._started = True
+            frame = self._sensors.latest()
         if frame is None:
             return SensorSample()
         return SensorSample(

@@ -284,3 +284,50 @@ def test_methods_after_close_raise_device_missing(bus):
     bus.close()
     with pytest.raises(DeviceMissing):
         bus.read()
+
+
+def fake_sysfs(tmp_path, monkeypatch, latency: str):
+    """A /sys/bus/usb-serial/devices/ttyUSB0/latency_timer and a by-id style link to 'ttyUSB0'."""
+    import hal.dynamixel.driver as drv
+
+    sysfs = tmp_path / "sys"
+    (sysfs / "ttyUSB0").mkdir(parents=True)
+    (sysfs / "ttyUSB0" / "latency_timer").write_text(latency + "\n")
+    monkeypatch.setattr(drv, "LATENCY_SYSFS", sysfs)
+    (tmp_path / "ttyUSB0").write_text("")
+    link = tmp_path / "usb-FTDI-if00-port0"
+    link.symlink_to(tmp_path / "ttyUSB0")
+    return link
+
+
+def test_latency_timer_is_read_through_the_by_id_link(tmp_path, monkeypatch):
+    from hal.dynamixel.driver import usb_latency_timer_ms
+
+    assert usb_latency_timer_ms(str(fake_sysfs(tmp_path, monkeypatch, "16"))) == 16
+
+
+def test_a_16_ms_latency_timer_warns_and_sets_the_sdk_timeouts_to_match(tmp_path, monkeypatch, clock):
+    import structlog
+
+    link = fake_sysfs(tmp_path, monkeypatch, "16")
+    seen: list[float] = []
+
+    def factory(port: str, latency_ms: float) -> ExclusivePortHandler:
+        seen.append(latency_ms)
+        return ExclusivePortHandler(port, latency_ms)
+
+    bus = DynamixelServoBus(
+        DynamixelSettings(port=str(link)), DEFAULT_JOINTS, clock, port_handler_factory=factory
+    )
+    with structlog.testing.capture_logs() as logs, pytest.raises(DeviceMissing):
+        bus.open()  # the fake tty is a plain file: opening it as a serial port fails after the check
+    assert seen == [16]
+    warning = next(e for e in logs if e["event"] == "dynamixel_latency_timer")
+    assert warning["latency_timer_ms"] == 16
+
+
+def test_the_port_handler_timeout_uses_its_latency_not_the_sdk_constant():
+    port = ExclusivePortHandler("/dev/null", 1)
+    port.tx_time_per_byte = 0.01
+    port.setPacketTimeout(100)
+    assert port.packet_timeout == pytest.approx(1.0 + 2 * 1 + 2)

@@ -528,8 +528,12 @@ class DynamixelServoBus:
 
     def _read_one(self, s: _Servo, address: int, length: int) -> bytes:
         data, result, err = self._sdk(self._ph.readTxRx, self._port, s.dxl_id, address, length)
-        self._check_result(result, f"read {length} bytes at {address} of {s.name} (id {s.dxl_id})")
+        what = f"read {length} bytes at {address} of {s.name} (id {s.dxl_id})"
+        self._check_result(result, what)
         self._note_status_error(s.dxl_id, err)
+        if err & 0x7F:
+            self._counters["status_errors"] += 1
+            raise CommError(f"{what}: servo answered {self._ph.getRxPacketError(err)}")
         return bytes(data)
 
     def _write_one(self, s: _Servo, item: ct.Item, value: int) -> None:

@@ -10,6 +10,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
 import pytest
 
 from avisd.clock import WallClock
@@ -17,7 +18,8 @@ from avisd.config import Config
 from avisd.daemon import Daemon
 from hal.dynamixel import control_table as ct
 from hal.emulated import EmulatedDevices, make_emulated_hal
-from hal.ports import Hal
+from hal.ports import JOINT_NAMES, Hal
+from tests.fakes import FakeController
 
 
 @pytest.fixture(autouse=True)
@@ -120,9 +122,12 @@ def test_the_sim_world_backs_the_emulators_end_to_end():
     sim = make_sim_hal("straight", clock=clock.now, settings=cfg.sim, joints=cfg.joints)
     hal = make_emulated_hal(cfg, clock=clock.now, backing=sim)
     records: list[Any] = []
+    home = np.array([cfg.joints[n].home_rad for n in JOINT_NAMES])
+    target = home + np.array([-0.1, 0.1, -0.1, 0.1, 0.1, 0.1])
+    ctrl = FakeController(goal_fn=lambda k, q: target)  # scripted: independent of the IAMNC's state
 
     async def main() -> None:
-        d = Daemon(cfg, hal, clock, bus_deadline_s=0.2, observers=[records.append])
+        d = Daemon(cfg, hal, clock, bus_deadline_s=0.2, observers=[records.append], controller=ctrl)
         await d.open()
         await d.request("start", {})
         await d.run(max_ticks=45)
@@ -135,7 +140,6 @@ def test_the_sim_world_backs_the_emulators_end_to_end():
         devices(hal).stop()
     read = [r.joints.position_rad for r in records if r.joints is not None]
     assert len(read) > 30
-    moved = max(float(abs(p - read[0]).max()) for p in read)
-    assert moved > 0.01  # the controller's goals reached the MuJoCo joints and came back over the pty
-    truth = sim.servos.read().position_rad
-    assert abs(truth - read[-1]).max() < 0.1
+    # The goals went over the pty into the MuJoCo joints, and their angles came back over the pty.
+    assert abs(read[-1] - target).max() < 0.05
+    assert abs(sim.servos.read().position_rad - read[-1]).max() < 0.02

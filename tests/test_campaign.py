@@ -1,0 +1,156 @@
+"""Fault campaigns (avisd/campaign.py): reproducible schedules, invariant checks that can fail, a short
+seeded campaign and one schedule per persistent fault kind through the real drivers and pty emulators.
+
+Rules: the campaign runs on the WallClock (the emulators answer in real time), so these tests take real
+time (~40 s in all) but assert no timing: only latches, holds, feet, magnets and reports. The invariant
+checks are exercised first on synthetic TickRecords, so each one is shown to be able to fail.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from avisd import campaign
+from avisd.config import Config
+from avisd.records import TickRecord
+from controller.api import Command
+
+HOME = np.array([0.0, -0.9, 1.54, 0.0, -0.85, 0.0])
+
+
+def record(
+    tick: int, mode: str = "RUN", magnets=(True, True), goal=HOME, proposed_magnets=None
+) -> TickRecord:
+    proposed = None if proposed_magnets is None else Command(goal, proposed_magnets)
+    return TickRecord(
+        tick=tick,
+        t_s=tick / 30,
+        lateness_s=0.0,
+        mode=mode,
+        joints=None,
+        sensors=None,
+        obs=None,
+        proposed=proposed,
+        applied_goal_rad=np.array(goal),
+        applied_magnets=magnets,
+        trace=None,
+    )
+
+
+def injector(faults=()) -> campaign.Injector:
+    schedule = campaign.Schedule(0, 0, 90, tuple(faults))
+    result = campaign.ScheduleResult(schedule)
+    return campaign.Injector(schedule, Config(), SimpleNamespace(world=None), result)
+
+
+def names(inj: campaign.Injector) -> list[str]:
+    return [v.invariant for v in inj.result.violations]
+
+
+# ----------------------------------------------------------------------------------- schedules
+
+
+def test_the_same_seed_and_index_give_the_same_schedule():
+    assert campaign.make_schedule(7, 3) == campaign.make_schedule(7, 3)
+
+
+def test_different_seeds_give_different_schedules():
+    assert [campaign.make_schedule(1, i) for i in range(10)] != [
+        campaign.make_schedule(2, i) for i in range(10)
+    ]
+
+
+def test_faults_come_after_the_warm_up_and_leave_room_to_see_the_hold():
+    for i in range(50):
+        s = campaign.make_schedule(0, i)
+        assert all(campaign.WARMUP_TICKS <= f.tick <= s.ticks - 25 for f in s.faults)
+
+
+def test_nothing_is_scheduled_after_a_sigterm():
+    for i in range(200):
+        faults = campaign.make_schedule(5, i).faults
+        if any(f.kind == "sigterm" for f in faults):
+            assert faults[-1].kind == "sigterm"
+
+
+# ------------------------------------------------------------------------ invariants can fail
+
+
+def test_a_tick_with_no_foot_attached_is_a_fall_and_a_violation():
+    inj = injector()
+    inj(record(0, magnets=(False, False)))
+    assert inj.result.falls == 1 and names(inj) == ["foot"]
+
+
+def test_a_magnet_released_in_hold_is_a_violation():
+    inj = injector()
+    inj(record(0, mode="HOLD"))
+    inj(record(1, mode="HOLD", magnets=(False, True)))
+    assert names(inj) == ["magnet"]
+
+
+def test_a_magnet_released_by_the_controller_in_run_is_not_a_violation():
+    inj = injector()
+    inj(record(0))
+    inj(record(1, magnets=(False, True), proposed_magnets=(False, True)))
+    assert names(inj) == []
+
+
+def test_a_goal_that_changes_in_fault_is_a_hold_violation():
+    inj = injector()
+    inj(record(0, mode="FAULT"))
+    inj(record(1, mode="FAULT"))
+    inj(record(2, mode="FAULT", goal=HOME + 0.1))
+    assert names(inj) == ["hold"]
+
+
+def test_a_persistent_fault_not_latched_in_time_is_a_latch_violation():
+    inj = injector([campaign.Fault("sensor_silence", 1)])
+    inj.devices = SimpleNamespace(sensor_board=SimpleNamespace(silence=lambda on: None), servo_bus=None)
+    for k in range(20):
+        inj(record(k))
+    assert names(inj) == ["latch"]
+
+
+def test_a_fault_logged_twice_is_a_report_violation():
+    result = campaign.ScheduleResult(campaign.Schedule(0, 0, 90, ()))
+    logs = [{"event": "fault", "cause": "sensors.stale", "reason": "old"}] * 2
+    campaign._check_reports(logs, {"faults": [{"cause": "sensors.stale", "reason": "old"}]}, result)
+    assert [v.invariant for v in result.violations] == ["reported"]
+
+
+def test_a_fault_missing_from_status_is_a_report_violation():
+    result = campaign.ScheduleResult(campaign.Schedule(0, 0, 90, ()))
+    logs = [{"event": "fault", "cause": "sensors.stale", "reason": "old"}]
+    campaign._check_reports(logs, {"faults": [], "mode": "FAULT"}, result)
+    assert [v.invariant for v in result.violations] == ["reported"]
+
+
+# ------------------------------------------------------------------ campaigns over the emulators
+
+
+def test_short_seeded_campaign_has_no_crashes_falls_or_invariant_violations():
+    report = asyncio.run(campaign.run_campaign(6, seed=0, ticks=80))
+    s = report.summary()
+    assert s["faults_injected"] >= 6
+    assert (s["crashes"], s["falls"], s["invariant_violations"]) == (0, 0, 0), campaign.format_report(report)
+
+
+@pytest.mark.parametrize("kind", campaign.PERSISTENT)
+def test_each_persistent_fault_latches_fault_holds_and_is_reported_once(kind):
+    report = asyncio.run(campaign.run_campaign(1, seed=11, ticks=55, kinds=(kind,)))
+    (r,) = report.results
+    assert r.fault_tick is not None, f"{kind} never latched FAULT"
+    assert r.violations == [], campaign.format_report(report)
+    assert r.reported and all(x["reason"] for x in r.reported)
+
+
+@pytest.mark.parametrize("kind", campaign.TRANSIENT)
+def test_each_transient_fault_is_absorbed_without_fault(kind):
+    report = asyncio.run(campaign.run_campaign(1, seed=12, ticks=50, kinds=(kind,)))
+    (r,) = report.results
+    assert r.fault_tick is None and r.violations == [], campaign.format_report(report)

@@ -1,5 +1,9 @@
 """Load and validate the IAMNC weights (controller/data/*.toml) into immutable, precomputed arrays.
 
+Files: joints.toml, ipn.toml, aun.toml (AU modes, units, wiring, the SHARED W_D / W_E^rs defaults),
+sisn.toml (the SISN constants) and sisn0.toml .. sisn3.toml, one self-contained file per SISN (om, doc,
+neurons, its states, and [W_D] / [W_E_rs] overrides of the shared defaults for that SISN only).
+
 Rules:
 - The only I/O of the controller: the shipped data files, read through importlib.resources (or an explicit
   directory, for tests). Every problem raises WeightsError("FILE: key.path: message") naming the entry.
@@ -240,27 +244,79 @@ def _modes(f: _File) -> dict[str, AUMode]:
     return out
 
 
-def _per_sisn(f: _File, v: Any, key: str, lo: float, hi: float) -> list[float]:
-    if isinstance(v, list):
-        if len(v) != 4:
-            raise f.err(key, f"a per-SISN list needs 4 values [SISN0..SISN3], got {len(v)}")
-        return [f.num(x, f"{key}[{i}]", lo, hi) for i, x in enumerate(v)]
-    x = f.num(v, key, lo, hi)
-    return [x, x, x, x]
+@dataclass(frozen=True)
+class _Target:
+    """One W_D entry: value = (tg,) or (pos, neg) for an adaptive unit, or None ("off")."""
+
+    value: tuple[float, ...] | None
+    file: _File
+    key: str
 
 
-def _per_sisn_target(f: _File, v: Any, key: str, lo: float, hi: float) -> list[float | None]:
-    """Like _per_sisn, but a list entry "off" means: no connection for that SISN."""
-    if isinstance(v, list) and "off" in v:
-        if len(v) != 4:
-            raise f.err(key, f"a per-SISN list needs 4 values [SISN0..SISN3], got {len(v)}")
-        return [None if x == "off" else f.num(x, f"{key}[{i}]", lo, hi) for i, x in enumerate(v)]
-    return list(_per_sisn(f, v, key, lo, hi))
+def _wd_table(
+    f: _File,
+    tbl: dict[str, Any],
+    path: str,
+    actions: tuple[str, ...],
+    adaptive: dict[int, str],
+    allow_off: bool,
+) -> dict[tuple[str, str], _Target]:
+    """W_D entries of one file: {(action, unit): target}; joint limits are checked by the caller."""
+    out: dict[tuple[str, str], _Target] = {}
+    for a, entries in tbl.items():
+        if a not in actions:
+            raise f.err(f"{path}.{a}", f"unknown action (aun.toml [au0] units: {list(actions)})")
+        j = actions.index(a)
+        for unit, v in f.table(entries, f"{path}.{a}").items():
+            key = f"{path}.{a}.{unit}"
+            if unit not in AU2_UNITS or unit == "M3":
+                raise f.err(
+                    key, f"unknown target unit (expected one of {[u for u in AU2_UNITS if u != 'M3']})"
+                )
+            if isinstance(v, list):
+                raise f.err(key, "per-SISN values live in sisn0.toml .. sisn3.toml [W_D], not in a list")
+            if v == "off":
+                if not allow_off:
+                    raise f.err(key, '"off" belongs in a sisnK.toml [W_D] override (no shared default)')
+                out[(a, unit)] = _Target(None, f, key)
+            elif unit in EM_UNITS:
+                out[(a, unit)] = _Target((f.num(v, key, -1.0, 1.0),), f, key)
+            elif isinstance(v, dict):
+                if j not in adaptive:
+                    raise f.err(
+                        key, "{pos, neg} targets need an exteroceptive reflex unit (au1.exteroceptive)"
+                    )
+                f.no_extra(v, ("pos", "neg"), key)
+                tp = f.num(f.get(v, "pos", key), f"{key}.pos")
+                tn = f.num(f.get(v, "neg", key), f"{key}.neg")
+                out[(a, unit)] = _Target((tp, tn), f, key)
+            else:
+                out[(a, unit)] = _Target((f.num(v, key),), f, key)
+    return out
 
 
-def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
-    names = tuple(f"sisn{k}" for k in range(4))
-    f.no_extra(f.data, ("constants", *names), "")
+def _rs_table(
+    f: _File, tbl: dict[str, Any], path: str, actions: tuple[str, ...]
+) -> dict[tuple[str, str], tuple[Any, _File, str]]:
+    """W_E^rs entries of one file: {(action, joint): (rate, file, key)}; the range is checked on use."""
+    out: dict[tuple[str, str], tuple[Any, _File, str]] = {}
+    for a, entries in tbl.items():
+        if a not in actions:
+            raise f.err(f"{path}.{a}", "unknown action")
+        for unit, v in f.table(entries, f"{path}.{a}").items():
+            key = f"{path}.{a}.{unit}"
+            if unit not in MOTOR_JOINTS:
+                raise f.err(key, f"unknown joint (expected one of {list(MOTOR_JOINTS)})")
+            if isinstance(v, list):
+                raise f.err(key, "per-SISN values live in sisn0.toml .. sisn3.toml [W_E_rs], not in a list")
+            f.num(v, key, 0.0, 0.2)
+            out[(a, unit)] = (v, f, key)
+    return out
+
+
+def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
+    """`f` = sisn.toml (constants), `files` = sisn0.toml .. sisn3.toml (one SISN each)."""
+    f.no_extra(f.data, ("constants",), "")
     c = f.table(f.get(f.data, "constants", ""), "constants")
     ckeys = (
         "beta",
@@ -280,28 +336,29 @@ def _sisn(f: _File, actions: tuple[str, ...]) -> SISNParams:
     trig, lam, wait, alpha, prev, nxt, owner = [], [], [], [], [], [], []
     offsets, counts, oms, idle, release, snames, acts = [], [], [], [], [], [], []
     base = 0
-    for k, n in enumerate(names):
-        t = f.table(f.get(f.data, n, ""), n)
-        om = int(f.num(f.get(t, "om", n), f"{n}.om", 2, 5))
-        neurons = int(f.num(f.get(t, "neurons", n), f"{n}.neurons"))
+    for k, sf in enumerate(files):
+        f = sf  # every message below names this SISN's own file
+        n = f"sisn{k}"
+        t = f.data
+        om = int(f.num(f.get(t, "om", ""), "om", 2, 5))
+        neurons = int(f.num(f.get(t, "neurons", ""), "neurons"))
         if neurons != SISN_NEURONS[k]:
-            raise f.err(f"{n}.neurons", f"the paper's SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
+            raise f.err("neurons", f"the paper's SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
         m = neurons // 2
-        allowed = {"om", "doc", "neurons", *(f"s{2 * i}" for i in range(m))}
-        f.no_extra(t, allowed, n)
+        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", *(f"s{2 * i}" for i in range(m))}
+        f.no_extra(t, allowed, "")
         if om in oms:
-            raise f.err(f"{n}.om", f"OM {om} already enables another SISN")
+            raise f.err("om", f"OM {om} already enables another SISN")
         offsets.append(base)
         counts.append(m)
         oms.append(om)
         for i in range(m):
             key = f"s{2 * i}"
-            path = f"{n}.{key}"
-            s = f.table(f.get(t, key, n), path)
+            path = key
+            s = f.table(f.get(t, key, ""), path)
             f.no_extra(s, ("does", "trigger", "actions", "alpha", "wait_for_motion"), path)
             does = str(f.get(s, "does", path))
             tr = f.get(s, "trigger", path)
-            base + i
             if tr == "internal":
                 trig.append(base + (i - 1) % m)  # the previous state's output neuron
                 lam.append(cv["lambda_internal"])
@@ -377,7 +434,12 @@ def _aun_actions(f: _File) -> tuple[str, ...]:
 
 
 def _aun(
-    f: _File, actions: tuple[str, ...], sisn: SISNParams, jmin: FloatArray, jmax: FloatArray
+    f: _File,
+    actions: tuple[str, ...],
+    sisn: SISNParams,
+    jmin: FloatArray,
+    jmax: FloatArray,
+    sisn_files: list[_File],
 ) -> AUNParams:
     f.no_extra(f.data, ("en_inhibit", "modes", "au0", "au1", "au2", "au3", "au4", "W_D", "W_E_rs"), "")
     modes = _modes(f)
@@ -448,67 +510,51 @@ def _aun(
         base[s4 + k, pos0 + s3 + k] = 1.0
     w_in = np.repeat(base[None], N_SISN_SEL, axis=0)
 
-    wd = f.table(f.get(f.data, "W_D", ""), "W_D")
-    wrs_t = f.table(f.get(f.data, "W_E_rs", ""), "W_E_rs")
+    # W_D / W_E^rs: the shared defaults (aun.toml), overridden per SISN by sisnK.toml [W_D] / [W_E_rs].
+    shared_wd = _wd_table(f, f.table(f.get(f.data, "W_D", ""), "W_D"), "W_D", actions, adaptive, False)
+    shared_rs = _rs_table(f, f.table(f.get(f.data, "W_E_rs", ""), "W_E_rs"), "W_E_rs", actions)
     w_rs = np.zeros((N_SISN_SEL, 6, 18))
-    targeted: dict[tuple[int, str], bool] = {}
     drives: list[dict[int, list[str]]] = [{}, {}, {}, {}]  # per SISN: action -> joints it drives
-    for a, entries in wd.items():
-        if a not in actions:
-            raise f.err(f"W_D.{a}", f"unknown action (aun.toml [au0] units: {list(actions)})")
-        j = actions.index(a)
-        entries = f.table(entries, f"W_D.{a}")
-        for unit, v in entries.items():
-            key = f"W_D.{a}.{unit}"
-            if unit not in AU2_UNITS or unit == "M3":
-                raise f.err(
-                    key, f"unknown target unit (expected one of {[u for u in AU2_UNITS if u != 'M3']})"
-                )
+    eff_wd: list[dict[tuple[str, str], _Target]] = []
+    for sel, sf in enumerate(sisn_files):
+        own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
+        own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
+        wd = {**shared_wd, **own_wd}
+        rs = {**shared_rs, **own_rs}
+        eff_wd.append(wd)
+        for (a, unit), tgt in wd.items():
+            j = actions.index(a)
             k = AU2_UNITS.index(unit)
+            if tgt.value is None:  # "off" in this SISN: no target, but W_E^rs is its own matrix
+                if (a, unit) in rs:  # (rs_k sums the rates of every active action on joint k)
+                    rate, rfile, rkey = rs[(a, unit)]
+                    w_rs[sel, JOINTS.index(unit), j] = rfile.num(rate, rkey, 0.0, 0.2)
+                continue
             if unit in EM_UNITS:
-                x = f.num(v, key, -1.0, 1.0)
-                w_in[:, s2 + k, pos0 + s1 + j] = x
+                w_in[sel, s2 + k, pos0 + s1 + j] = tgt.value[0]
                 continue
             lo, hi = float(jmin[k]), float(jmax[k])
-            if isinstance(v, dict):
-                if j not in adaptive:
-                    raise f.err(
-                        key, "{pos, neg} targets need an exteroceptive reflex unit (au1.exteroceptive)"
-                    )
-                f.no_extra(v, ("pos", "neg"), key)
-                tp = _per_sisn(f, f.get(v, "pos", key), f"{key}.pos", lo, hi)
-                tn = _per_sisn(f, f.get(v, "neg", key), f"{key}.neg", lo, hi)
-                for sel in range(4):
-                    w_in[sel, s2 + k, pos0 + s1 + j] = tp[sel]
-                    w_in[sel, s2 + k, neg0 + s1 + j] = tn[sel]
-                    drives[sel].setdefault(j, []).append(unit)
-                w_in[:, n_units + s2 + k, pos0 + s1 + j] = 1.0
-                w_in[:, n_units + s2 + k, neg0 + s1 + j] = 1.0
-            else:
-                tg = _per_sisn_target(f, v, key, lo, hi)
-                for sel in range(4):
-                    tgt = tg[sel]
-                    if tgt is None:
-                        continue
-                    w_in[sel, s2 + k, pos0 + s1 + j] = tgt
-                    w_in[sel, n_units + s2 + k, pos0 + s1 + j] = 1.0
-                    drives[sel].setdefault(j, []).append(unit)
-            targeted[(j, unit)] = True
-            if a not in wrs_t or unit not in wrs_t[a]:
-                raise f.err(f"W_E_rs.{a}.{unit}", f"missing: W_D.{a}.{unit} has a target but no rate")
-    for a, entries in wrs_t.items():
-        if a not in actions:
-            raise f.err(f"W_E_rs.{a}", "unknown action")
-        j = actions.index(a)
-        for unit, v in f.table(entries, f"W_E_rs.{a}").items():
-            key = f"W_E_rs.{a}.{unit}"
-            if unit not in MOTOR_JOINTS:
-                raise f.err(key, f"unknown joint (expected one of {list(MOTOR_JOINTS)})")
-            if (j, unit) not in targeted:
-                raise f.err(key, f"a rate without a target (W_D.{a}.{unit} missing)")
-            rs = _per_sisn(f, v, key, 0.0, 0.2)
-            for sel in range(4):
-                w_rs[sel, JOINTS.index(unit), j] = rs[sel]
+            for x in tgt.value:
+                tgt.file.num(x, tgt.key, lo, hi)
+            w_in[sel, s2 + k, pos0 + s1 + j] = tgt.value[0]
+            w_in[sel, n_units + s2 + k, pos0 + s1 + j] = 1.0
+            if len(tgt.value) == 2:  # {pos, neg}
+                w_in[sel, s2 + k, neg0 + s1 + j] = tgt.value[1]
+                w_in[sel, n_units + s2 + k, neg0 + s1 + j] = 1.0
+            drives[sel].setdefault(j, []).append(unit)
+            if (a, unit) not in rs:
+                hint = "" if tgt.file is sf else f" (or set it in {sf.name} [W_E_rs])"
+                raise tgt.file.err(
+                    f"W_E_rs.{a}.{unit}", f"missing: W_D.{a}.{unit} has a target but no rate{hint}"
+                )
+            rate, rfile, rkey = rs[(a, unit)]
+            w_rs[sel, JOINTS.index(unit), j] = rfile.num(rate, rkey, 0.0, 0.2)
+        for (a, unit), (_, rfile, rkey) in own_rs.items():
+            if (a, unit) not in wd:
+                raise rfile.err(rkey, f"a rate without a target in this SISN (W_D.{a}.{unit} missing)")
+    for (a, unit), (_, rfile, rkey) in shared_rs.items():
+        if not any((a, unit) in wd for wd in eff_wd):
+            raise rfile.err(rkey, f"a rate without a target (W_D.{a}.{unit} missing)")
     # Within one state, no two actions may drive the same joint: W_D would add their targets.
     for st_i, act_idx in enumerate(sisn.actions):
         sel = int(sisn.owner[st_i])
@@ -516,10 +562,11 @@ def _aun(
         for ai in act_idx:
             for unit in drives[sel].get(ai, []):
                 if unit in seen:
-                    state = sisn.state_names[st_i].split(":")[0]
+                    state = sisn.state_names[st_i].split(":")[0].split(".")[1]
+                    fname = sisn_files[sel].name
                     raise WeightsError(
-                        f"sisn.toml: {state}.actions: {seen[unit]} and {actions[ai]} both drive {unit} "
-                        f'(aun.toml W_D adds their targets); set one of them "off" for SISN{sel}'
+                        f"{fname}: {state}.actions: {seen[unit]} and {actions[ai]} both drive {unit} "
+                        f'(W_D adds their targets); set one of them "off" in {fname} [W_D]'
                     )
                 seen[unit] = actions[ai]
     w_in[4] = w_in[0]
@@ -569,8 +616,9 @@ def load_params(settings: ControllerSettings | None = None, *, data_dir: Path | 
     ipn_w, ipn_nu, ipn_scale, ipn_docs = _ipn(_read("ipn.toml", data_dir))
     aun_f = _read("aun.toml", data_dir)
     actions = _aun_actions(aun_f)
-    sisn = _sisn(_read("sisn.toml", data_dir), actions)
-    aun = _aun(aun_f, actions, sisn, jmin, jmax)
+    sisn_files = [_read(f"sisn{k}.toml", data_dir) for k in range(4)]
+    sisn = _sisn(_read("sisn.toml", data_dir), sisn_files, actions)
+    aun = _aun(aun_f, actions, sisn, jmin, jmax, sisn_files)
     w11, w12 = cpg_weights(s.cpg_alpha, s.cpg_period_ticks)
     off = (s.m1_offset_rad, s.m2_offset_rad, s.m4_offset_rad)
     x, z, pitch = fk(home[1], home[2], home[4], s.link1_m, s.link2_m, s.ankle_m, off)

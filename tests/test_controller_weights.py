@@ -15,7 +15,7 @@ from controller.settings import ControllerSettings
 @pytest.fixture
 def data(tmp_path: Path) -> Path:
     src = resources.files("controller").joinpath("data")
-    for name in ("joints.toml", "ipn.toml", "sisn.toml", "aun.toml"):
+    for name in ("joints.toml", "ipn.toml", "sisn.toml", "aun.toml", *(f"sisn{k}.toml" for k in range(4))):
         shutil.copy(str(src.joinpath(name)), tmp_path / name)
     return tmp_path
 
@@ -35,11 +35,11 @@ def test_shipped_weights_load_with_the_papers_sizes():
 
 def test_unknown_action_in_a_sisn_state_is_named(data):
     edit(
-        data / "sisn.toml",
+        data / "sisn0.toml",
         '"hind_detach", "front_hold", "dragging"',
         '"hind_detach", "front_hold", "draging"',
     )
-    with pytest.raises(WeightsError, match=r"sisn\.toml: sisn0\.s2\.actions: unknown action 'draging'"):
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: s2\.actions: unknown action 'draging'"):
         load_params(data_dir=data)
 
 
@@ -62,8 +62,8 @@ def test_unknown_ipn_input_is_named(data):
 
 
 def test_wrong_neuron_count_is_named(data):
-    edit(data / "sisn.toml", "neurons = 30", "neurons = 28")
-    with pytest.raises(WeightsError, match=r"sisn\.toml: sisn0\.neurons: the paper's SISN0 has 30"):
+    edit(data / "sisn0.toml", "neurons = 30", "neurons = 28")
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: neurons: the paper's SISN0 has 30"):
         load_params(data_dir=data)
 
 
@@ -74,8 +74,8 @@ def test_unknown_key_is_rejected(data):
 
 
 def test_bad_trigger_is_named(data):
-    edit(data / "sisn.toml", 'trigger = "ipn0"', 'trigger = "ipn7"')
-    with pytest.raises(WeightsError, match=r"sisn\.toml: sisn0\.s8\.trigger"):
+    edit(data / "sisn0.toml", 'trigger = "ipn0"', 'trigger = "ipn7"')
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: s8\.trigger"):
         load_params(data_dir=data)
 
 
@@ -97,8 +97,36 @@ def test_a_non_identity_forwarding_matrix_is_named(data):
 
 
 def test_two_actions_driving_one_joint_in_a_state_are_named(data):
-    edit(data / "aun.toml", 'M1 = [-1.4, "off", "off", -1.4]', "M1 = -1.4")
+    edit(data / "sisn1.toml", 'touch_pipe = { M1 = "off" }', "")
     with pytest.raises(
-        WeightsError, match=r"sisn\.toml: sisn1\.s10\.actions: touch_pipe and align_reverse_rear_foot"
+        WeightsError, match=r"sisn1\.toml: s10\.actions: touch_pipe and align_reverse_rear_foot"
     ):
+        load_params(data_dir=data)
+
+
+def test_a_per_sisn_override_replaces_the_shared_target_in_that_sisn_only(data):
+    edit(
+        data / "sisn3.toml",
+        "touch_pipe = { M2 = 2.25 }",
+        "touch_pipe = { M2 = 2.25 }\nset_home = { M1 = -0.5 }",
+    )
+    shipped = load_params()
+    p = load_params(data_dir=data)
+    changed = (p.aun_w_in != shipped.aun_w_in).any(axis=(1, 2))
+    assert changed.tolist() == [False, False, False, True, False]
+
+
+def test_a_per_sisn_rate_without_a_target_is_named(data):
+    edit(data / "sisn2.toml", "\n[W_E_rs]\n", "\n[W_E_rs]\nhind_hold = { M0 = 0.01 }\n")
+    with pytest.raises(WeightsError, match=r"sisn2\.toml: W_E_rs\.hind_hold\.M0: a rate without a target"):
+        load_params(data_dir=data)
+
+
+def test_a_per_sisn_list_in_the_shared_file_points_to_the_sisn_files(data):
+    edit(
+        data / "aun.toml",
+        "reverse_rear_foot = { M0 = -3.14 }",
+        "reverse_rear_foot = { M0 = [-3.14, 0, 0, 0] }",
+    )
+    with pytest.raises(WeightsError, match=r"aun\.toml: W_D\.reverse_rear_foot\.M0: per-SISN values live in"):
         load_params(data_dir=data)

@@ -382,13 +382,11 @@ async def run_schedule(
 
     result = ScheduleResult(schedule)
     wall0 = time.perf_counter()
-    from gpiozero.pins.mock import MockFactory
-
-    from hal.magnets import GpioMagnets
+    from hal.magnets import GpioMagnets, make_pin_factory
 
     clock = WallClock()
     hal = make_emulated_hal(cfg, clock=clock.now)
-    pins = MockFactory()  # our own, so the pin levels can be read after the daemon closed the magnets
+    pins: Any = make_pin_factory("mock")  # ours: its pin levels stay readable after the magnets close
     hal.magnets = GpioMagnets(cfg.magnets, pin_factory=pins)
     injector = Injector(schedule, cfg, hal, result)
     needs_socket = any(f.kind == "socket_abuse" for f in schedule.faults)

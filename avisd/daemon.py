@@ -158,7 +158,6 @@ class Daemon:
         self._last_frame: SensorFrame | None = None
         self._last_trace: Trace | None = None
         self._last_tick = -1
-        self._last_seq: int | None = None
         self._gap_faults: int | None = None
         self._release: tuple[str, bool] | None = None
         self._causes: dict[str, str] = {}  # fault causes present as of the latest tick
@@ -453,26 +452,18 @@ class Daemon:
                 f"sensor board: newest frame is {age_s:.3f} s old (max {cfg.max_frame_age_s:g} s)"
             )
         counters = self.hal.sensors.stats().counters
-        # A driver that counts gaps (hal/sensorboard reports last_gap always, gap_faults once it happened).
-        counts_gaps = "gap_faults" in counters or "last_gap" in counters
-        if counts_gaps:
+        # Lost frames are judged by the driver, which sees every frame (hal/sensorboard counts gaps longer
+        # than max_seq_gap as gap_faults and reports last_gap always). The tick sees only the newest frame:
+        # a board faster than the tick, or a late tick, skips frames that were never lost, so comparing
+        # the seq of consecutive newest frames would fault a healthy board.
+        if "gap_faults" in counters or "last_gap" in counters:
             gap_faults = counters.get("gap_faults", 0)
-            # The driver sees every frame, the tick only the newest: its count of gaps > max_seq_gap decides.
             if self._gap_faults is not None and gap_faults > self._gap_faults:
                 causes["sensors.seq_gap"] = (
                     f"sensor board: more than {cfg.max_seq_gap} frames lost in a row "
-                    f"({gap_faults - self._gap_faults} time(s) since the last tick)"
+                    f"(last gap {counters.get('last_gap', '?')} frames)"
                 )
             self._gap_faults = gap_faults
-        elif self._last_seq is not None and frame.seq > self._last_seq:
-            # A port without the counter: judge the newest frames (right while the board is not much
-            # faster than the tick).
-            gap = frame.seq - self._last_seq - 1
-            if gap > cfg.max_seq_gap:
-                causes["sensors.seq_gap"] = (
-                    f"sensor board: {gap} frames missing (seq {self._last_seq} -> {frame.seq})"
-                )
-        self._last_seq = frame.seq
         if frame.status & SENSOR_FAULT_BITS:
             causes["sensors.status"] = f"sensor board reports {', '.join(status_names(frame.status))}"
 

@@ -370,16 +370,18 @@ def test_stale_sensor_frame_is_a_fault(make_daemon: MakeDaemon, vclock: Any) -> 
     assert d.status()["faults"][0]["cause"] == "sensors.stale"
 
 
-def test_sensor_seq_gap_is_a_fault(make_daemon: MakeDaemon, config: Config) -> None:
+def test_frames_skipped_by_a_late_tick_are_not_a_seq_gap(make_daemon: MakeDaemon, config: Config) -> None:
+    # A port that does not count gaps (the sim): the tick only sees the newest frame, so a jump in seq
+    # means frames the tick did not read, not frames the board lost.
     d, fake, _ = make_daemon()
 
     async def go() -> None:
         await open_and_run(d, 2)
-        fake.sensors.seq_jump = config.sensorboard.max_seq_gap + 1
+        fake.sensors.seq_jump = 10 * config.sensorboard.max_seq_gap
         await d.run(max_ticks=2)
 
     run(go())
-    assert d.status()["faults"][0]["cause"] == "sensors.seq_gap"
+    assert d.mode.value == "HOLD"
 
 
 def test_driver_counted_seq_gap_is_a_fault_and_frame_skips_are_not(make_daemon: MakeDaemon) -> None:

@@ -68,6 +68,7 @@ class SISNParams:
     trig_idx: IntArray  # index into src = [outputs (57), ipn (6), enable (4)]
     lam: FloatArray
     wait: FloatArray  # 1.0 where the motion-wait inhibition applies
+    adopt: FloatArray  # 1.0 where the state, on turning on, sets AU3's motor memory to the measured pose
     not_wait: FloatArray  # 1 - wait
     alpha: FloatArray
     prev_idx: IntArray
@@ -333,7 +334,7 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
     if not 0.0 < cv["alpha"] <= 1.0:
         raise f.err("constants.alpha", f"must be within (0, 1], got {cv['alpha']}")
     n_states = sum(n // 2 for n in SISN_NEURONS)
-    trig, lam, wait, alpha, prev, nxt, owner = [], [], [], [], [], [], []
+    trig, lam, wait, alpha, prev, nxt, owner, adopt = [], [], [], [], [], [], [], []
     offsets, counts, oms, idle, release, snames, acts = [], [], [], [], [], [], []
     base = 0
     for k, sf in enumerate(files):
@@ -356,7 +357,7 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             key = f"s{2 * i}"
             path = key
             s = f.table(f.get(t, key, ""), path)
-            f.no_extra(s, ("does", "trigger", "actions", "alpha", "wait_for_motion"), path)
+            f.no_extra(s, ("does", "trigger", "actions", "alpha", "wait_for_motion", "adopt_pose"), path)
             does = str(f.get(s, "does", path))
             tr = f.get(s, "trigger", path)
             if tr == "internal":
@@ -381,6 +382,10 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             if not isinstance(w, bool):
                 raise f.err(f"{path}.wait_for_motion", f"must be true or false, got {w!r}")
             wait.append(1.0 if w else 0.0)
+            ad = s.get("adopt_pose", False)
+            if not isinstance(ad, bool):
+                raise f.err(f"{path}.adopt_pose", f"must be true or false, got {ad!r}")
+            adopt.append(1.0 if ad else 0.0)
             alpha.append(f.num(s.get("alpha", cv["alpha"]), f"{path}.alpha", 1e-4, 1.0))
             al = f.get(s, "actions", path)
             if not isinstance(al, list):
@@ -409,6 +414,7 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         lam=np.array(lam),
         wait=np.array(wait),
         not_wait=1.0 - np.array(wait),
+        adopt=np.array(adopt),
         alpha=np.array(alpha),
         prev_idx=np.array(prev, dtype=np.intp),
         next_idx=np.array(nxt, dtype=np.intp),
@@ -461,9 +467,18 @@ def _aun(
             raise f.err(f"{tbl_name}.{key}", 'must be "identity" (Tab S5.x: one-to-one forwarding)')
     ext = f.table(f.get(au1, "exteroceptive", "au1"), "au1.exteroceptive")
     au2 = f.table(f.get(f.data, "au2", ""), "au2")
-    f.no_extra(au2, ("units",), "au2")
+    f.no_extra(au2, ("units", "reflex_modes"), "au2")
     if f.get(au2, "units", "au2") != list(AU2_UNITS):
         raise f.err("au2.units", f"must be {list(AU2_UNITS)}")
+    # Optional per-joint mode of the AU2 proprioceptive reflex units (default: proprioceptive_reflex).
+    reflex = [modes["proprioceptive_reflex"]] * 6
+    for jn, mname in f.table(au2.get("reflex_modes", {}), "au2.reflex_modes").items():
+        key = f"au2.reflex_modes.{jn}"
+        if jn not in JOINTS:
+            raise f.err(key, f"unknown joint (expected one of {list(JOINTS)})")
+        if mname not in modes:
+            raise f.err(key, f"unknown mode {mname!r} (expected one of {sorted(modes)})")
+        reflex[JOINTS.index(jn)] = modes[mname]
     f.no_extra(f.table(f.get(f.data, "au3", ""), "au3"), ("motor_mode", "em_mode", "W_E"), "au3")
     f.no_extra(f.table(f.get(f.data, "au4", ""), "au4"), ("mode", "W_F"), "au4")
 
@@ -472,7 +487,7 @@ def _aun(
     s0, s1, s2, s3, s4 = starts
     n_units = sum(AU_LAYER_SIZES)
     unit_modes: list[AUMode] = [mode("au0", "mode")] * 18 + [mode("au1", "mode")] * 18
-    unit_modes += [modes["proprioceptive_reflex"]] * 6 + [modes["forward"]] * 2
+    unit_modes += reflex + [modes["forward"]] * 2
     unit_modes += [mode("au3", "motor_mode")] * 6 + [mode("au3", "em_mode")] * 2
     unit_modes += [mode("au4", "mode")] * 8
     fb0 = np.zeros(n_units, dtype=np.intp)

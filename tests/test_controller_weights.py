@@ -130,3 +130,21 @@ def test_a_per_sisn_list_in_the_shared_file_points_to_the_sisn_files(data):
     )
     with pytest.raises(WeightsError, match=r"aun\.toml: W_D\.reverse_rear_foot\.M0: per-SISN values live in"):
         load_params(data_dir=data)
+
+
+def test_an_unknown_reflex_mode_for_a_joint_is_named(data):
+    edit(data / "aun.toml", 'M0 = "yaw_reflex"', 'M0 = "yaw_reflexx"')
+    with pytest.raises(WeightsError, match=r"aun\.toml: au2\.reflex_modes\.M0: unknown mode"):
+        load_params(data_dir=data)
+
+
+def test_the_yaw_joints_use_the_fine_reflex_and_the_pitch_joints_the_published_one():
+    p = load_params()
+    beta = p.aun.units.beta[0, p.aun.au2_motor]
+    assert beta.tolist() == [-0.02, -0.1, -0.1, -0.1, -0.1, -0.02]
+
+
+def test_adopt_pose_must_be_a_boolean(data):
+    edit(data / "sisn3.toml", 'does = "idle: wait for OM 5"', 'does = "idle: wait for OM 5"\nadopt_pose = 1')
+    with pytest.raises(WeightsError, match=r"sisn3\.toml: s22\.adopt_pose: must be true or false"):
+        load_params(data_dir=data)

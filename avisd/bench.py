@@ -190,7 +190,7 @@ def _sim_config(cfg: Config) -> Config:
     return dataclasses.replace(cfg, hal=dataclasses.replace(cfg.hal, kind="sim"))
 
 
-async def _sim_tick_run(cfg: Config, n: int, scenario: str) -> dict[str, Any]:
+async def _sim_tick_run(cfg: Config, n: int, scenario: str, *, inline: bool = False) -> dict[str, Any]:
     from hal.sim import make_sim_hal
 
     clock = VirtualClock()
@@ -212,7 +212,9 @@ async def _sim_tick_run(cfg: Config, n: int, scenario: str) -> dict[str, Any]:
             phases["guard"].append(ph.guard_s)
             phases["write"].append(ph.write_s)
 
-    daemon = Daemon(cfg, hal, clock, observers=[observe], autostart=True, notifier=Notifier(environ={}))
+    daemon = Daemon(
+        cfg, hal, clock, observers=[observe], autostart=True, notifier=Notifier(environ={}), bus_inline=inline
+    )
     try:
         await daemon.open()
         await daemon.run(max_ticks=n)
@@ -220,6 +222,7 @@ async def _sim_tick_run(cfg: Config, n: int, scenario: str) -> dict[str, Any]:
         await daemon.close()
     return {
         **pct(ticks, MED_P99, 1e6, 1),
+        "bus": "inline (as avisd sim runs)" if inline else "bus worker thread (as on the robot)",
         "ticks": len(ticks),
         "physics_excluded_us": pct(physics, MED_P99, 1e6, 1),
         "phases_median_us": {k: pct(v, {"m": 50.0}, 1e6, 1)["m"] for k, v in phases.items()},
@@ -232,8 +235,10 @@ async def _sim_tick_run(cfg: Config, n: int, scenario: str) -> dict[str, Any]:
 
 
 @contextlib.contextmanager
-def emulators_process(lifetime_s: float, cpus: set[int] | None = None) -> Iterator[tuple[str, str]]:
-    """Both pty emulators in a child process (pinned to `cpus` if given); yields (bus link, board link)."""
+def emulators_process(
+    lifetime_s: float, cpus: set[int] | None = None, *, nice: int = 0
+) -> Iterator[tuple[str, str]]:
+    """Both pty emulators in a child (pinned to `cpus`, at `nice` if allowed); yields (bus, board) links."""
     with tempfile.TemporaryDirectory(prefix="avb", dir="/tmp") as d:
         dxl, sb = os.path.join(d, "dxl"), os.path.join(d, "sensors")
         proc = subprocess.Popen(
@@ -245,6 +250,9 @@ def emulators_process(lifetime_s: float, cpus: set[int] | None = None) -> Iterat
             if cpus:
                 with contextlib.suppress(OSError):
                     os.sched_setaffinity(proc.pid, cpus)
+            if nice:
+                with contextlib.suppress(OSError):  # needs CAP_SYS_NICE; without it the child runs at 0
+                    os.setpriority(os.PRIO_PROCESS, proc.pid, nice)
             assert proc.stdout is not None
             if proc.stdout.readline().strip() != "ready":
                 raise RuntimeError("the emulator child did not start")
@@ -275,11 +283,16 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
     hal = make_real_hal(cfg, clock=clock.now)
     ticks: list[float] = []
     lateness: list[float] = []
+    run_lateness: list[float] = []
+    worst: dict[str, Any] = {"lateness_s": -1.0}
 
     def observe(rec: TickRecord) -> None:
         lateness.append(rec.lateness_s)
         if rec.obs is not None:
             ticks.append(_tick_total_s(rec))
+            run_lateness.append(rec.lateness_s)
+        if rec.lateness_s > worst["lateness_s"]:
+            worst.update(lateness_s=rec.lateness_s, tick=rec.tick, mode=rec.mode)
 
     daemon = Daemon(cfg, hal, clock, observers=[observe], autostart=True, notifier=Notifier(environ={}))
     try:
@@ -288,7 +301,17 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
         status = daemon.status()
     finally:
         await daemon.close()
-    return {"ticks": ticks, "lateness": lateness, "status": status}
+    return {
+        "ticks": ticks,
+        "lateness": lateness,
+        "run_lateness": run_lateness,
+        "worst": {
+            "ms": round(worst["lateness_s"] * 1e3, 3),
+            "tick": worst.get("tick"),
+            "mode": worst.get("mode"),
+        },
+        "status": status,
+    }
 
 
 def bench_tick_emulated(cfg: Config, n: int, attempts: int = 2) -> dict[str, Any]:
@@ -422,10 +445,10 @@ async def _naive_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
 
 def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     n = max(1, int(duration_s / cfg.loop.period_s))
-    # The emulators share the loop's core, not the hog's: on the robot they are separate hardware, and
-    # here the hog must load the other core, not starve the devices the loop waits for.
-    loop_cpus = {min(os.sched_getaffinity(0))}
-    with emulators_process(2 * duration_s + 120.0, loop_cpus) as (dxl, sb):
+    # On the robot the servos and the Nano are separate hardware: here the emulators run unpinned at a
+    # higher priority (nice -10 when allowed), so the hog loads the other core without starving the
+    # devices the loop waits for, and the SDK's busy-wait on the loop's core does not starve them either.
+    with emulators_process(2 * duration_s + 120.0, nice=-10) as (dxl, sb):
         ecfg = emulated_config(cfg, dxl, sb)
         with cpu_hog(duration_s + 30.0) as hog:
             daemon = asyncio.run(_emulated_daemon_run(ecfg, n))
@@ -439,6 +462,10 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
         "ticks": loop["ticks"],
         "duration_s": duration_s,
         "mode": daemon["status"]["mode"],
+        "faults": [f"tick {f['tick']}: {f['reason']}" for f in daemon["status"]["faults"]],
+        "run_ticks": len(daemon["run_lateness"]),
+        "run_lateness_ms": pct(daemon["run_lateness"], P50_P99_MAX, 1e3, 3),
+        "worst_tick": daemon["worst"],
         "hog": hog,
         "naive_sleep_loop": naive,
     }
@@ -469,13 +496,26 @@ async def _speedup_run(cfg: Config, sim_s: float, scenario: str) -> dict[str, An
     clock = VirtualClock()
     hal = make_sim_hal(scenario, seed=0, clock=clock.now, settings=cfg.sim, joints=cfg.joints)
     world: Any = hal.world
-    daemon = Daemon(cfg, hal, clock, autostart=True, notifier=Notifier(environ={}))
+    # As `avisd sim` runs it: bus calls inline (virtual time), ended by FAULT or the world's outcome,
+    # so the figure is for ticks in which the controller drives.
+    daemon = Daemon(cfg, hal, clock, autostart=True, notifier=Notifier(environ={}), bus_inline=True)
     n = max(1, int(sim_s / cfg.loop.period_s))
+    ended: list[str] = []
+
+    def stop_when(rec: TickRecord) -> bool:
+        if rec.mode == "FAULT":
+            ended.append("FAULT")
+        else:
+            outcome = world.check_outcome()
+            if outcome is not None:
+                ended.append(outcome[0])
+        return bool(ended)
+
     try:
         await daemon.open()
         sim0 = float(world.sim_time_s)
         wall0 = time.perf_counter()
-        await daemon.run(max_ticks=n)
+        await daemon.run(max_ticks=n, stop_when=stop_when)
         wall_s = time.perf_counter() - wall0
         sim_time_s = float(world.sim_time_s) - sim0
     finally:
@@ -486,6 +526,8 @@ async def _speedup_run(cfg: Config, sim_s: float, scenario: str) -> dict[str, An
         "wall_s": round(wall_s, 2),
         "scenario": scenario,
         "distance_mm": round(float(world.distance_mm()), 1),
+        "ended_by": ended[0] if ended else f"{sim_s:g} s simulated",
+        "faults": [f["reason"] for f in daemon.status()["faults"]],
     }
 
 
@@ -631,6 +673,7 @@ def run_bench(
     result["controller_step_us"] = bench_controller(cfg, opts.controller_ticks)
     say(f"daemon tick over the sim HAL x {opts.sim_ticks} (physics excluded)")
     result["tick_us"] = asyncio.run(_sim_tick_run(cfg, opts.sim_ticks, TICK_SCENARIO))
+    result["tick_us"]["inline"] = asyncio.run(_sim_tick_run(cfg, opts.sim_ticks, TICK_SCENARIO, inline=True))
     say(f"daemon tick through the real drivers and pty emulators x {opts.emulated_ticks}")
     result["tick_emulated_us"] = bench_tick_emulated(cfg, opts.emulated_ticks)
     say(f"loop lateness, {opts.loop_s:g} s with a CPU hog, then the naive sleep(1/30) loop")

@@ -213,12 +213,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         au_prev[0, ap.au3_motor] = state.mn
         au_prev[0, ap.au3_em] = (1.0 if state.em[0] else 0.0, 1.0 if state.em[1] else 0.0)
         au_prev[1, ap.au3_motor.start : ap.au3_em.stop] = 0.0
-    elif om != 1 and (sp.adopt * s_new).any():
-        # DEV (sisnK.toml adopt_pose): while a state with adopt_pose is active, the AU3 memory takes the
-        # MEASURED pose (paper III-C3: AU3 "stores the final motor position ... as the initial position in
-        # the next state"). Meant for both-hold states: the joints yield while the magnets pull a landed foot
-        # flat, and the next state starts from the pose the pipe allows, so no servo keeps pushing against
-        # the pipe up to stall (Overload).
+    elif om != 1 and (sp.adopt * s_new * (1.0 - s_prev)).any():
+        # DEV (sisnK.toml adopt_pose): a state that turns on with adopt_pose stores the MEASURED pose in the
+        # AU3 memory (paper III-C3: AU3 "stores the final motor position ... as the initial position in the
+        # next state"). After a foot was pressed onto the pipe, the command then equals the pose the pipe
+        # allows, so no servo keeps pushing against the pipe up to stall (Overload).
         au_prev = au_prev.copy()
         au_prev[0, ap.au3_motor] = np.minimum(
             np.maximum(np.asarray(obs.joint_rad, dtype=np.float64), params.joint_min), params.joint_max

@@ -105,11 +105,7 @@ def test_two_actions_driving_one_joint_in_a_state_are_named(data):
 
 
 def test_a_per_sisn_override_replaces_the_shared_target_in_that_sisn_only(data):
-    edit(
-        data / "sisn3.toml",
-        "touch_pipe = { M2 = 2.25 }",
-        "touch_pipe = { M2 = 2.25 }\nset_home = { M1 = -0.5 }",
-    )
+    edit(data / "sisn3.toml", "\n[W_D]\n", "\n[W_D]\nfind_pipe = { M1 = -0.5 }\n")
     shipped = load_params()
     p = load_params(data_dir=data)
     changed = (p.aun_w_in != shipped.aun_w_in).any(axis=(1, 2))

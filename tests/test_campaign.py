@@ -133,6 +133,7 @@ def test_a_fault_missing_from_status_is_a_report_violation():
 # ------------------------------------------------------------------ campaigns over the emulators
 
 
+@pytest.mark.slow
 def test_short_seeded_campaign_has_no_crashes_falls_or_invariant_violations():
     report = asyncio.run(campaign.run_campaign(6, seed=0, ticks=80))
     s = report.summary()
@@ -140,6 +141,7 @@ def test_short_seeded_campaign_has_no_crashes_falls_or_invariant_violations():
     assert (s["crashes"], s["falls"], s["invariant_violations"]) == (0, 0, 0), campaign.format_report(report)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", campaign.PERSISTENT)
 def test_each_persistent_fault_latches_fault_holds_and_is_reported_once(kind):
     report = asyncio.run(campaign.run_campaign(1, seed=11, ticks=55, kinds=(kind,)))
@@ -149,6 +151,7 @@ def test_each_persistent_fault_latches_fault_holds_and_is_reported_once(kind):
     assert r.reported and all(x["reason"] for x in r.reported)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", campaign.TRANSIENT)
 def test_each_transient_fault_is_absorbed_without_fault(kind):
     report = asyncio.run(campaign.run_campaign(1, seed=12, ticks=50, kinds=(kind,)))

@@ -106,10 +106,11 @@ class BenchOptions:
         return cls(True, 1000, 60, 30, 3.0, 3.0, 0.5)
 
 
-def pct(samples: Any, qs: dict[str, float], scale: float = 1.0, ndigits: int = 3) -> dict[str, float]:
+def pct(samples: Any, qs: dict[str, float], scale: float = 1.0, ndigits: int = 3) -> dict[str, Any]:
+    """Percentiles of `samples` * scale; None for each when there are no samples (strict JSON: no NaN)."""
     arr = np.asarray(samples, dtype=np.float64) * scale
     if arr.size == 0:
-        return {k: float("nan") for k in qs}
+        return {k: None for k in qs}
     return {k: round(float(np.percentile(arr, q)), ndigits) for k, q in qs.items()}
 
 
@@ -138,7 +139,7 @@ def realistic_obs_stream(n: int, joint_rad: Any) -> Iterator[Any]:
         )
 
 
-def bench_controller(cfg: Config, n: int) -> dict[str, float]:
+def bench_controller(cfg: Config, n: int) -> dict[str, Any]:
     import controller
     from controller.api import Obs
 

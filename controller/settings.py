@@ -70,9 +70,13 @@ class ControllerSettings:
     om4_ir1_max_mm: float = _win("OM 4 rule: filtered IR1 upper bound", 400.0)
     om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 90.0)
     om4_ir2_max_mm: float = _win("OM 4 rule: filtered IR2 upper bound", 400.0)
-    # OM 5: SISN3, obstacle/flange (close IR0, nothing above)
-    om5_ir0_min_mm: float = _win("OM 5 rule: filtered IR0 lower bound", 0.0)
-    om5_ir0_max_mm: float = _win("OM 5 rule: filtered IR0 upper bound", 150.0)
+    # OM 5: SISN3, obstacle/flange (close IR0, nothing above). The IR0 window also sets WHERE the crossing
+    # starts: SISN3 swings the hind foot to 0.32 m beyond the front foot, so the flange face must be at most
+    # ~130 mm ahead of the obstacle module (IR0), else the hind heel lands on the flange (seen at IR0 148 mm),
+    # and at least ~45 mm, so the front foot's tuck before its own swing does not hit the face. A crawl step
+    # is ~50 mm, so [45, 125] always catches a double-support window (sisn3.toml header).
+    om5_ir0_min_mm: float = _win("OM 5 rule: filtered IR0 lower bound", 45.0)
+    om5_ir0_max_mm: float = _win("OM 5 rule: filtered IR0 upper bound", 125.0)
     om5_ir1_min_mm: float = _win("OM 5 rule: filtered IR1 lower bound", 380.0)
     om5_ir1_max_mm: float = _win("OM 5 rule: filtered IR1 upper bound", 400.0)
     om5_ir2_min_mm: float = _win("OM 5 rule: filtered IR2 lower bound", 0.0)

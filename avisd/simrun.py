@@ -8,7 +8,11 @@ Rules:
 - The runner reads ground truth from `Hal.world` (the SimWorld) in an observer and in stop_when; the
   daemon's logic never sees it. A trial ends on `SimWorld.check_outcome()`, or on FAULT ("fault").
 - Transitions come from the controller's trace: "mose.om" leaving 1 starts one, coming back to 1 ends
-  it (success = both feet attached again and no fault by then).
+  it (success = both feet attached again and no fault by then). Per transition and per trial (issue 5, the
+  paper's Experiment 1 columns): duration, travel distance (SimWorld.distance_mm, rearmost foot along the
+  centreline), energy (the integral of SimWorld.power_w(): 12 V x servo current + the magnets that are on,
+  a model) and cost of transport COT = E / (m g d) with m = 4.5 kg (the paper's 44.15 N); a failed trial
+  says why (fell / peeled off in SISN state N, stuck in state N, misclassified, overload fault).
 - Output: a human summary, or with --json exactly one JSON object on stdout (logs go to stderr).
 """
 
@@ -42,6 +46,30 @@ TRANSITION_KINDS: dict[int, str] = {
 }
 
 HalBuilder = Callable[[Config, Callable[[], float], Any, int, int], Hal]
+COT_WEIGHT_N = 4.5 * 9.81  # m g of the robot (paper: 4.5 kg, W = 44.15 N)
+
+
+def cost_of_transport(energy_j: float, distance_mm: float) -> float | None:
+    """COT = E / (m g d); None when the robot did not move forward."""
+    if distance_mm <= 1.0:
+        return None
+    return round(energy_j / (COT_WEIGHT_N * distance_mm / 1000.0), 2)
+
+
+def expected_oms(scenario: Any) -> set[int] | None:
+    """The OMs the scenario's conditions call for (flange -> 5; bends by angle, paper III-C2), or None."""
+    if scenario is None or not hasattr(scenario, "segments"):
+        return None
+    oms = {5} if getattr(scenario, "flanges", ()) else set()
+    for seg in scenario.segments[1:]:
+        b = float(seg.bend_deg)
+        if b >= 90.0:
+            oms.add(2)
+        elif b > 0.0:
+            oms.add(3)
+        elif b < 0.0:
+            oms.add(4)
+    return oms
 
 
 @dataclass
@@ -51,7 +79,23 @@ class TransitionTracker:
     transitions: list[dict[str, Any]] = field(default_factory=list)
     _open: dict[str, Any] | None = None
 
-    def add(self, t_s: float, om: int | None, both_attached: bool) -> None:
+    _start: tuple[float, float] = (0.0, 0.0)  # (distance_mm, energy_j) when the open one started
+    _last: tuple[float, float] | None = None
+
+    def add(
+        self,
+        t_s: float,
+        om: int | None,
+        both_attached: bool,
+        *,
+        distance_mm: float | None = None,
+        energy_j: float | None = None,
+        state: str | None = None,
+    ) -> None:
+        """One tick; distance_mm/energy_j (running totals) and state (the active SISN state) are optional
+        and add duration_s, distance_mm, energy_j, cot and last_state to each transition."""
+        if distance_mm is not None and energy_j is not None:
+            self._last = (distance_mm, energy_j)
         if om is None:
             return
         if self._open is None:
@@ -63,19 +107,31 @@ class TransitionTracker:
                     "end_s": None,
                     "success": False,
                 }
+                if self._last is not None:
+                    self._start = self._last
         elif om == 1:
-            self._open["end_s"] = round(t_s, 4)
-            self._open["success"] = bool(both_attached)
-            self.transitions.append(self._open)
-            self._open = None
+            self._close(t_s, bool(both_attached))
+        if self._open is not None and state is not None:
+            self._open["last_state"] = state
+
+    def _close(self, t_s: float, success: bool) -> None:
+        assert self._open is not None
+        self._open["end_s"] = round(t_s, 4)
+        self._open["success"] = success
+        if self._last is not None:
+            d_mm = self._last[0] - self._start[0]
+            e_j = self._last[1] - self._start[1]
+            self._open["duration_s"] = round(t_s - self._open["start_s"], 3)
+            self._open["distance_mm"] = round(d_mm, 1)
+            self._open["energy_j"] = round(e_j, 1)
+            self._open["cot"] = cost_of_transport(e_j, d_mm)
+        self.transitions.append(self._open)
+        self._open = None
 
     def finish(self, t_s: float) -> list[dict[str, Any]]:
         """Close a transition still open at the end of the trial (as a failure)."""
         if self._open is not None:
-            self._open["end_s"] = round(t_s, 4)
-            self._open["success"] = False
-            self.transitions.append(self._open)
-            self._open = None
+            self._close(t_s, False)
         return self.transitions
 
 
@@ -88,15 +144,36 @@ class TrialWatch:
     ticks: int = 0
     tracker: TransitionTracker = field(default_factory=TransitionTracker)
     outcome: tuple[str, str] | None = None
+    energy_j: float = 0.0
+    _t_prev_s: float | None = None
+    state: str | None = None  # the active SISN state while a transition runs, e.g. "sisn3.s12"
 
     def __call__(self, rec: TickRecord) -> None:
         self.ticks += 1
         attached = self.world.feet_attached()
         self.min_attached_feet = min(self.min_attached_feet, int(sum(attached)))
+        t_s = float(self.world.sim_time_s)
+        power = getattr(self.world, "power_w", None)
+        if callable(power) and self._t_prev_s is not None:
+            self.energy_j += float(power()) * max(0.0, t_s - self._t_prev_s)
+        self._t_prev_s = t_s
         om = None
+        self.state = None
         if rec.trace is not None and "mose.om" in rec.trace.names:
             om = round(rec.trace["mose.om"])
-        self.tracker.add(float(self.world.sim_time_s), om, all(attached))
+            k = om - 2
+            key = f"sisn{k}.state"
+            if 0 <= k < 4 and key in rec.trace.names:
+                self.state = f"sisn{k}.s{round(rec.trace[key])}"
+        distance = self.world.distance_mm() if callable(power) else None
+        self.tracker.add(
+            t_s,
+            om,
+            all(attached),
+            distance_mm=distance,
+            energy_j=self.energy_j if callable(power) else None,
+            state=self.state,
+        )
         if rec.mode == "FAULT" and self.outcome is None:
             self.outcome = ("fault", "")
         elif self.outcome is None:
@@ -224,20 +301,45 @@ async def run_trial(
     if outcome == "fault":
         reason = daemon.status()["reason"]
     sim_time_s = float(world.sim_time_s)
+    distance_mm = float(world.distance_mm())
+    transitions = watch.tracker.finish(sim_time_s)
     return {
         "seed": opts.seed,
         "trial": trial,
         "success": outcome == "reached_goal",
         "outcome": outcome,
         "reason": reason,
+        "failure": failure_reason(outcome, reason, transitions, expected_oms(opts.scenario)),
         "sim_time_s": round(sim_time_s, 4),
-        "distance_mm": round(float(world.distance_mm()), 2),
+        "distance_mm": round(distance_mm, 2),
+        "energy_j": round(watch.energy_j, 1),
+        "cot": cost_of_transport(watch.energy_j, distance_mm),
         "min_attached_feet": watch.min_attached_feet,
         "interlock_refusals": daemon.interlock_refusals,
-        "transitions": watch.tracker.finish(sim_time_s),
+        "transitions": transitions,
         "ticks": watch.ticks,
         "loop": daemon.status()["loop"],
     }
+
+
+def failure_reason(
+    outcome: str, reason: str, transitions: list[dict[str, Any]], expected: set[int] | None
+) -> str | None:
+    """Why a trial failed, in the issue's words (None if it reached the goal)."""
+    if outcome == "reached_goal":
+        return None
+    wrong = [tr for tr in transitions if expected is not None and tr["om"] not in expected]
+    if wrong:
+        return f"misclassified: OM {wrong[0]['om']} ({wrong[0]['kind']}) at {wrong[0]['start_s']:.1f} s"
+    last = transitions[-1] if transitions and not transitions[-1]["success"] else None
+    where = f" in state {last.get('last_state', '?')} of the {last['kind']} transition" if last else ""
+    if outcome == "fell":
+        return ("peeled off" if last else "fell while crawling") + where + f": {reason}"
+    if outcome in ("stuck", "time_limit"):
+        return f"{outcome}{where or ' while crawling'}: {reason}"
+    if outcome == "fault":
+        return f"fault{where}: {reason}"
+    return f"{outcome}{where}: {reason}"
 
 
 def _recorder(opts: SimOptions, trial: int, world: Any) -> Any:
@@ -308,10 +410,15 @@ def format_summary(result: dict[str, Any]) -> str:
             f"min attached feet {t['min_attached_feet']}, interlock refusals {t['interlock_refusals']}"
         )
         for tr in t["transitions"]:
+            extra = ""
+            if "distance_mm" in tr:
+                extra = f", {tr['distance_mm']:.0f} mm, {tr['energy_j']:.0f} J, COT {tr['cot']}"
             lines.append(
                 f"    transition {tr['kind']} (OM {tr['om']}) {tr['start_s']:.1f}-{tr['end_s']:.1f} s: "
-                f"{'ok' if tr['success'] else 'FAILED'}"
+                f"{'ok' if tr['success'] else 'FAILED'}{extra}"
             )
+        if t.get("failure"):
+            lines.append(f"    failure: {t['failure']}")
         loop = t["loop"]
         lines.append(
             f"    loop: {loop['ticks']} ticks, {loop['overruns']} overruns, "

@@ -188,3 +188,46 @@ def test_runner_judges_on_the_world_behind_emulated_devices_and_stops_them() -> 
     )
     assert result["trials"][0]["outcome"] == "reached_goal"
     assert made[0].stopped
+
+
+def test_logging_follows_stderr_when_it_is_replaced(monkeypatch: pytest.MonkeyPatch) -> None:
+    # `avisd sim` configures structlog (process-global) for stderr; a stream captured then closed (pytest's
+    # capsys, a closed pipe) must never be written to afterwards.
+    import io
+    import sys
+
+    import structlog
+
+    from avisd import logs
+
+    first, second = io.StringIO(), io.StringIO()
+    monkeypatch.setattr(sys, "stderr", first)
+    logs.configure("info", "json", stream=sys.stderr)
+    first.close()
+    monkeypatch.setattr(sys, "stderr", second)
+    try:
+        structlog.get_logger("t").info("after_capture")
+    finally:
+        structlog.reset_defaults()
+    assert "after_capture" in second.getvalue()
+
+
+def test_transition_reports_distance_energy_and_cot_when_given() -> None:
+    tr = TransitionTracker()
+    tr.add(0.0, 1, True, distance_mm=100.0, energy_j=10.0)
+    tr.add(1.0, 5, True, distance_mm=100.0, energy_j=10.0, state="sisn3.s0")
+    tr.add(2.0, 5, True, distance_mm=300.0, energy_j=54.15, state="sisn3.s8")
+    tr.add(3.0, 1, True, distance_mm=600.0, energy_j=98.3)
+    (t,) = tr.finish(4.0)
+    assert (t["duration_s"], t["distance_mm"], t["energy_j"]) == (2.0, 500.0, 88.3)
+    assert t["last_state"] == "sisn3.s8"
+    assert t["cot"] == round(88.3 / (4.5 * 9.81 * 0.5), 2)
+
+
+def test_a_failed_trial_names_the_state_it_failed_in() -> None:
+    from avisd.simrun import failure_reason
+
+    trs = [{"kind": "obstacle", "om": 5, "start_s": 1.0, "success": False, "last_state": "sisn3.s12"}]
+    assert failure_reason("fell", "x", trs, {5}).startswith("peeled off in state sisn3.s12")
+    assert failure_reason("fell", "x", trs, {4}).startswith("misclassified: OM 5")
+    assert failure_reason("reached_goal", "x", [], {5}) is None

@@ -25,8 +25,9 @@ Faults (a schedule draws 1-3 of them at random ticks, from `random.Random(seed, 
 Invariants (violations are counted by name; all must be 0):
   alive: run() and close() return, no tick raised (no "tick.exception" fault);
   latch: after a persistent fault, FAULT within its deadline in ticks;
-  hold: from the tick after the latch, the daemon's goal never changes and the servos' goal registers
-    equal the held pose (servos that cannot hear the bus excepted);
+  hold: from the tick after the latch, the daemon's goal changes only to the pose read that tick (a hold
+    retried because the bus was busy: counted as hold_retries), and at the end the servos' goal
+    registers equal the held pose (servos that cannot hear the bus excepted);
   foot: at least one foot attached at every tick;
   magnet: no magnet goes off except in RUN/STOPPING on the controller's own command;
   absorbed: a schedule of transient faults only never enters FAULT;
@@ -183,6 +184,7 @@ class ScheduleResult:
     violations: list[Violation] = field(default_factory=list)
     reported: list[dict[str, Any]] = field(default_factory=list)
     overruns: int = 0
+    hold_retries: int = 0  # holds that completed after the latch tick (the bus was busy or failing)
     wall_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
@@ -196,6 +198,7 @@ class ScheduleResult:
             "falls": self.falls,
             "crashed": self.crashed,
             "overruns": self.overruns,
+            "hold_retries": self.hold_retries,
             "violations": [v.as_dict() for v in self.violations],
             "reported": self.reported,
             "wall_s": round(self.wall_s, 2),
@@ -270,7 +273,13 @@ class Injector:
             elif self.held_goal is None:
                 self.held_goal = np.array(rec.applied_goal_rad)  # the hold happened on the first FAULT tick
             elif not np.allclose(rec.applied_goal_rad, self.held_goal, atol=1e-9):
-                self._violate("hold", k, "goal changed while in FAULT")
+                # Only a (retried) hold may move it, and only to the pose read this tick: goal := present.
+                present = None if rec.joints is None else rec.joints.position_rad
+                if present is not None and np.allclose(rec.applied_goal_rad, present, atol=1e-9):
+                    self.result.hold_retries += 1
+                    self.held_goal = np.array(rec.applied_goal_rad)
+                else:
+                    self._violate("hold", k, "goal changed while in FAULT, and not to the present pose")
         now = self.result.ticks if self.deadline_in_ran_ticks else k
         if self.deadline is not None and self.result.fault_tick is None and now > self.deadline:
             self._violate("latch", k, f"persistent fault at tick {self.first_persistent} not latched by tick "
@@ -563,6 +572,7 @@ class CampaignReport:
             else None,
             "fault_latch_ticks_max_by_kind": {k: max(v) for k, v in sorted(by_kind.items())},
             "overruns": sum(r.overruns for r in self.results),
+            "hold_retries": sum(r.hold_retries for r in self.results),
             "wall_s": round(self.wall_s, 1),
             "what_runs": "real Daemon + real drivers over in-process pty emulators (standalone plant), "
             "WallClock 30 Hz; no physics world",

@@ -9,6 +9,7 @@ checks are exercised first on synthetic TickRecords, so each one is shown to be 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -18,6 +19,7 @@ from avisd import campaign
 from avisd.config import Config
 from avisd.records import TickRecord
 from controller.api import Command
+from tests.fakes import joint_state
 
 HOME = np.array([0.0, -0.9, 1.54, 0.0, -0.85, 0.0])
 
@@ -106,6 +108,16 @@ def test_a_goal_that_changes_in_fault_is_a_hold_violation():
     inj(record(1, mode="FAULT"))
     inj(record(2, mode="FAULT", goal=HOME + 0.1))
     assert names(inj) == ["hold"]
+
+
+def test_a_retried_hold_may_move_the_goal_to_the_present_pose_once():
+    inj = injector()
+    inj(record(0, mode="FAULT"))
+    inj(record(1, mode="FAULT"))
+    present = HOME + 0.1
+    inj(dataclasses.replace(record(2, mode="FAULT", goal=present), joints=joint_state(present)))
+    inj(record(3, mode="FAULT", goal=present))
+    assert names(inj) == [] and inj.result.hold_retries == 1
 
 
 def test_a_persistent_fault_not_latched_in_time_is_a_latch_violation():

@@ -12,6 +12,7 @@ from collections.abc import Callable, Coroutine, Iterator
 from typing import TYPE_CHECKING, Any
 
 import pytest
+import structlog
 
 from avisd.clock import VirtualClock
 from avisd.config import Config
@@ -26,6 +27,15 @@ SAFETY_TIMEOUT_S = 30.0
 def run(coro: Coroutine[Any, Any, Any]) -> Any:
     """Run one test coroutine; the timeout only guards against a hung test, it is not a timed assert."""
     return asyncio.run(asyncio.wait_for(coro, SAFETY_TIMEOUT_S))
+
+
+@pytest.fixture(autouse=True)
+def _restore_structlog() -> Iterator[None]:
+    """A test that runs a command (`avisd sim`, `avisd run`) configures structlog for the process; put
+    the previous configuration back so later tests (capture_logs at info level) are not filtered."""
+    saved = structlog.get_config()
+    yield
+    structlog.configure(**saved)
 
 
 @pytest.fixture

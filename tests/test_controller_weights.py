@@ -99,7 +99,7 @@ def test_a_non_identity_forwarding_matrix_is_named(data):
 def test_two_actions_driving_one_joint_in_a_state_are_named(data):
     edit(data / "sisn1.toml", 'find_pipe_reverse_foot = { M1 = "off", ', "find_pipe_reverse_foot = { ")
     with pytest.raises(
-        WeightsError, match=r"sisn1\.toml: s14\.actions: find_pipe_reverse_foot and align_reverse_rear_foot"
+        WeightsError, match=r"sisn1\.toml: s16\.actions: find_pipe_reverse_foot and align_reverse_rear_foot"
     ):
         load_params(data_dir=data)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import tomllib
 import types
@@ -320,8 +321,16 @@ class _Loader:
         return value
 
 
+def _key_part(name: str) -> str:
+    # A key holding a line break is quoted TOML-style, so every error stays one line.
+    if "\n" in name or "\r" in name:
+        return json.dumps(name)
+    return name
+
+
 def _join(key: str, name: str) -> str:
-    return f"{key}.{name}" if key else name
+    part = _key_part(name)
+    return f"{key}.{part}" if key else part
 
 
 def _unknown(name: str, allowed: Any) -> str:

@@ -180,3 +180,9 @@ def test_run_with_a_bad_config_exits_2_naming_the_key(
 def test_run_with_a_missing_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "--config", str(tmp_path / "none.toml")]) == 2
     assert capsys.readouterr().err.endswith("none.toml: no such file\n")
+
+
+def test_a_key_holding_a_newline_is_quoted_so_the_error_stays_one_line() -> None:
+    msg = error_of('[loop]\n"a\\nb" = 1\n')
+    assert "\n" not in msg
+    assert msg.startswith('c.toml: loop."a\\nb": unknown key')

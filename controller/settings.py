@@ -56,13 +56,17 @@ class ControllerSettings:
     om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 250.0)
     om2_ir2_min_mm: float = _win("OM 2 rule: filtered IR2 lower bound", 0.0)
     om2_ir2_max_mm: float = _win("OM 2 rule: filtered IR2 upper bound", 400.0)
-    # OM 3: SISN1, 0..90 deg (IR0 and IR2 cues)
-    om3_ir0_min_mm: float = _win("OM 3 rule: filtered IR0 lower bound", 150.0)
-    om3_ir0_max_mm: float = _win("OM 3 rule: filtered IR0 upper bound", 350.0)
+    # OM 3: SISN1, 0..90 deg (IR0 and IR2 cues). Sim sweep (front foot placed, noise-free): approaching a
+    # +45 bevel, IR2 drops below its 31.9 mm pipe reading once IR0 < ~55 mm (the down ray meets the rising
+    # pipe); approaching a flange IR2 stays at 31.9 mm until IR0 < ~21 mm. IR1 sees neither. So OM 3 is
+    # "IR2 below 30.5 mm while IR0 sees something within 75 mm"; no IR0 lower bound, because the front
+    # swing lifts IR2 and resets MoSe's persistence, and LoCo may stop a stride nearer (SISN1 slides back).
+    om3_ir0_min_mm: float = _win("OM 3 rule: filtered IR0 lower bound", 0.0)
+    om3_ir0_max_mm: float = _win("OM 3 rule: filtered IR0 upper bound", 75.0)
     om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 380.0)
     om3_ir1_max_mm: float = _win("OM 3 rule: filtered IR1 upper bound", 400.0)
     om3_ir2_min_mm: float = _win("OM 3 rule: filtered IR2 lower bound", 0.0)
-    om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 20.0)
+    om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 30.5)
     # OM 4: SISN2, -90..0 deg (IR2 cue: the pipe falls away under the down sensor)
     om4_ir0_min_mm: float = _win("OM 4 rule: filtered IR0 lower bound", 380.0)
     om4_ir0_max_mm: float = _win("OM 4 rule: filtered IR0 upper bound", 400.0)

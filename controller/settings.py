@@ -50,8 +50,10 @@ class ControllerSettings:
         ),
     )
     # OM 2: SISN0, 90..135 deg (IR1 and IR2 cues)
+    # IR0 within 60 mm: SISN0 starts ~10 cm before the wall (its IR0-triggered slide back then sets the
+    # distance); with IR1 alone (IR1 sees a wall from ~0.35 m) the robot stopped beyond the wall reach.
     om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 0.0)
-    om2_ir0_max_mm: float = _win("OM 2 rule: filtered IR0 upper bound", 400.0)
+    om2_ir0_max_mm: float = _win("OM 2 rule: filtered IR0 upper bound", 60.0)
     om2_ir1_min_mm: float = _win("OM 2 rule: filtered IR1 lower bound", 0.0)
     om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 250.0)
     om2_ir2_min_mm: float = _win("OM 2 rule: filtered IR2 lower bound", 0.0)

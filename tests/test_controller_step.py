@@ -81,7 +81,7 @@ def test_trace_names_are_one_tuple_per_params_and_cover_every_neuron():
 
 def test_state_names_describe_every_sisn_state():
     assert len(P.sisn.state_names) == sum(n // 2 for n in SISN_NEURONS)
-    assert P.sisn.state_names[P.sisn.offsets[0] + 6].startswith("sisn0.s12: lower the front foot")
+    assert P.sisn.state_names[P.sisn.offsets[0] + 6].startswith("sisn0.s12: release the hind foot and swing")
 
 
 def test_magnets_are_never_both_off_over_many_cpg_cycles():
@@ -169,16 +169,16 @@ def test_each_sisn_keeps_exactly_one_state_active():
             assert s.sisn_s[off : off + n].sum() == 1.0
 
 
-def test_sisn0_waits_in_s6_until_its_ipn0_trigger():
-    up = obs(ir=(0.0, 200.0, 28.0, 4.0, 4.0, 4.0, 4.0))  # IR1 at 200 mm: OM 2, IPN0 silent
-    out = run([up] * 3000)
+def test_sisn0_slides_in_s0_until_its_ipn3_trigger():
+    near = obs(ir=(50.0, 70.0, 28.0, 4.0, 4.0, 4.0, 4.0))  # a wall 50 mm ahead: OM 2, IPN3 silent
+    out = run([near] * 3000)
     seq = [tr["sisn0.state"] for _, _, tr in out]
     started = seq[seq.index(0.0) :]
-    assert started[-1] == 6.0 and max(started) == 6.0
-    assert all(tr["ipn.n0"] == 0.0 for _, _, tr in out)
-    trig = obs(ir=(0.0, 100.0, 28.0, 4.0, 4.0, 4.0, 4.0))  # IR1 nearer than 150 mm: IPN0 fires
-    out2 = run([trig] * 5, state=out[-1][0])
-    assert out2[-1][2]["sisn0.state"] == 8.0
+    assert started[-1] == 0.0 and max(started) == 0.0
+    assert all(tr["ipn.n3"] == 0.0 for _, _, tr in out)
+    back = obs(ir=(100.0, 140.0, 28.0, 4.0, 4.0, 4.0, 4.0))  # IR0 farther than 75 mm: IPN3 fires
+    out2 = run([back] * 5, state=out[-1][0])
+    assert out2[-1][2]["sisn0.state"] == 2.0
 
 
 def test_gate_blocks_traco_while_om_is_1():

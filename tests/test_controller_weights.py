@@ -36,22 +36,22 @@ def test_shipped_weights_load_with_the_papers_sizes():
 def test_unknown_action_in_a_sisn_state_is_named(data):
     edit(
         data / "sisn0.toml",
-        '"hind_detach", "front_hold", "dragging"',
-        '"hind_detach", "front_hold", "draging"',
+        '"hind_hold", "front_detach", "dragging"',
+        '"hind_hold", "front_detach", "draging"',
     )
-    with pytest.raises(WeightsError, match=r"sisn0\.toml: s2\.actions: unknown action 'draging'"):
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: s0\.actions: unknown action 'draging'"):
         load_params(data_dir=data)
 
 
 def test_target_outside_the_joint_limits_is_named(data):
-    edit(data / "aun.toml", "set_home = { M1 = -0.9,", "set_home = { M1 = -1.9,")
-    with pytest.raises(WeightsError, match=r"aun\.toml: W_D\.set_home\.M1: must be within"):
+    edit(data / "sisn0.toml", "set_home = { M1 = -0.800,", "set_home = { M1 = -1.900,")
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: W_D\.set_home\.M1: must be within"):
         load_params(data_dir=data)
 
 
 def test_target_without_a_rate_is_named(data):
-    edit(data / "aun.toml", "reverse_rear_foot = { M0 = 0.03 }", "")
-    with pytest.raises(WeightsError, match=r"aun\.toml: W_E_rs\.reverse_rear_foot\.M0: missing"):
+    edit(data / "sisn0.toml", "reverse_rear_foot = { M1 = 0.0014, M2 = 0.002 }", "reverse_rear_foot = { M1 = 0.0014 }")
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: W_E_rs\.reverse_rear_foot\.M2: missing"):
         load_params(data_dir=data)
 
 
@@ -74,8 +74,8 @@ def test_unknown_key_is_rejected(data):
 
 
 def test_bad_trigger_is_named(data):
-    edit(data / "sisn0.toml", 'trigger = "ipn0"', 'trigger = "ipn7"')
-    with pytest.raises(WeightsError, match=r"sisn0\.toml: s8\.trigger"):
+    edit(data / "sisn0.toml", 'trigger = "ipn3"', 'trigger = "ipn7"')
+    with pytest.raises(WeightsError, match=r"sisn0\.toml: s2\.trigger"):
         load_params(data_dir=data)
 
 

@@ -50,7 +50,11 @@ def test_target_outside_the_joint_limits_is_named(data):
 
 
 def test_target_without_a_rate_is_named(data):
-    edit(data / "sisn0.toml", "reverse_rear_foot = { M1 = 0.0014, M2 = 0.002 }", "reverse_rear_foot = { M1 = 0.0014 }")
+    edit(
+        data / "sisn0.toml",
+        "reverse_rear_foot = { M1 = 0.0014, M2 = 0.002 }",
+        "reverse_rear_foot = { M1 = 0.0014 }",
+    )
     with pytest.raises(WeightsError, match=r"sisn0\.toml: W_E_rs\.reverse_rear_foot\.M2: missing"):
         load_params(data_dir=data)
 

@@ -13,14 +13,16 @@ How each figure is measured (the README table quotes these):
   they would compete with the SDK's busy-wait for the GIL).
 - loop_lateness_ms / overruns: the same emulated daemon on the WallClock for D s (60 s) with a CPU-hog
   child spinning on the other core (sched_setaffinity: hog on the last CPU, this process on the first,
-  for the duration; the hog has its own deadline and is killed at the end). Lateness is tick start minus
+  for the duration; the hog has its own deadline and is killed at the end); the worst tick is named
+  (tick, mode) and the garbage collector's pauses are recorded beside it. Lateness is tick start minus
   its absolute deadline. Beside it, `naive`: a research-script loop doing the same work per tick (sync
   read, sensor frame, controller.step, interlock guard, goal write, all on the loop thread) and then
   `time.sleep(1/30)`; its lateness is measured against the same 30 Hz grid, so it shows the drift.
 - bus_time_ms: `hal.dynamixel.bus_time_ms` at the configured baud (one Fast Sync Read or Sync Read of
   the per-tick block + one Sync Write of goals, 6 servos, Return Delay Time 0); wire time only.
 - sim_speedup: simulated seconds per wall second of the full daemon stack over hal.sim on a
-  VirtualClock on `exp2-pipeline` (world construction excluded), for S simulated seconds.
+  VirtualClock on `exp2-pipeline`, as `avisd sim` runs it (bus calls inline), for S simulated seconds
+  or until FAULT or the world's outcome (world construction excluded; `ended_by` says which).
 - rss_mb / ready_s: `avisd run` in a child process, once with [hal] kind = "sim" (MuJoCo) and once with
   kind = "real" over the pty emulators and MockFactory pins (mujoco never imported: checked in
   /proc/<pid>/maps). ready_s is Popen to the READY=1 datagram on a NOTIFY_SOCKET this bench listens
@@ -35,6 +37,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import gc
 import json
 import os
 import signal
@@ -359,6 +362,30 @@ def cpu_hog(lifetime_s: float) -> Iterator[dict[str, Any]]:
         proc.wait()
 
 
+@contextlib.contextmanager
+def gc_pauses() -> Iterator[dict[str, Any]]:
+    """Collect the garbage collector's pauses while the block runs (a loop stall suspect)."""
+    starts: dict[int, float] = {}
+    pauses: list[tuple[int, float]] = []
+
+    def callback(phase: str, info: dict[str, int]) -> None:
+        gen = info.get("generation", -1)
+        if phase == "start":
+            starts[gen] = time.perf_counter()
+        elif gen in starts:
+            pauses.append((gen, time.perf_counter() - starts.pop(gen)))
+
+    out: dict[str, Any] = {}
+    gc.callbacks.append(callback)
+    try:
+        yield out
+    finally:
+        gc.callbacks.remove(callback)
+        out["collections"] = len(pauses)
+        out["gen2_collections"] = sum(1 for g, _ in pauses if g == 2)
+        out["max_pause_ms"] = round(max((d for _, d in pauses), default=0.0) * 1e3, 3)
+
+
 async def _naive_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     """The research-script baseline: the same work on the loop thread, then time.sleep(1/30)."""
     from avisd.interlock import Limits, guard
@@ -451,7 +478,7 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     # devices the loop waits for, and the SDK's busy-wait on the loop's core does not starve them either.
     with emulators_process(2 * duration_s + 120.0, nice=-10) as (dxl, sb):
         ecfg = emulated_config(cfg, dxl, sb)
-        with cpu_hog(duration_s + 30.0) as hog:
+        with cpu_hog(duration_s + 30.0) as hog, gc_pauses() as gc_info:
             daemon = asyncio.run(_emulated_daemon_run(ecfg, n))
         with cpu_hog(duration_s + 30.0):
             naive = asyncio.run(_naive_loop(ecfg, duration_s))
@@ -467,6 +494,7 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
         "run_ticks": len(daemon["run_lateness"]),
         "run_lateness_ms": pct(daemon["run_lateness"], P50_P99_MAX, 1e3, 3),
         "worst_tick": daemon["worst"],
+        "gc": gc_info,
         "hog": hog,
         "naive_sleep_loop": naive,
     }

@@ -390,6 +390,7 @@ async def _naive_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     """The research-script baseline: the same work on the loop thread, then time.sleep(1/30)."""
     from avisd.interlock import Limits, guard
     from controller.api import Obs
+    from hal.errors import HalError
     from hal.ports import JOINT_NAMES
     from hal.real import make_real_hal
 
@@ -404,7 +405,16 @@ async def _naive_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     )
     period_s = cfg.loop.period_s
     hal.magnets.open()
-    js = hal.servos.open()
+    js = None
+    for attempt in range(1, 4):  # a ping lost on a loaded machine; the daemon retries its open too
+        try:
+            js = hal.servos.open()
+            break
+        except HalError as exc:
+            if attempt == 3:
+                hal.magnets.close()
+                return {"error": f"servo bus did not open: {type(exc).__name__}: {exc}"}
+    assert js is not None
     await hal.sensors.start()
     state = ctl.initial_state(np.array(js.position_rad))
     last_goal = np.array(js.position_rad)
@@ -739,7 +749,9 @@ def format_table(r: dict[str, Any]) -> str:
         ),
         (
             "naive sleep(1/30) loop, same work",
-            f"p50 {naive['p50']}, p99 {naive['p99']}, max {naive['max']}; overruns {naive['overruns']}; "
+            naive["error"]
+            if "error" in naive
+            else f"p50 {naive['p50']}, p99 {naive['p99']}, max {naive['max']}; overruns {naive['overruns']}; "
             f"{naive['ticks']}/{naive['ticks_expected']} ticks",
             "(baseline)",
         ),

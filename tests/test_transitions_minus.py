@@ -1,0 +1,45 @@
+"""Autonomous -45 degree convex corner (issue 5, SISN2) through the daemon stack over the MuJoCo world."""
+
+from __future__ import annotations
+
+import importlib.util
+from typing import Any
+
+import pytest
+
+from avisd.config import Config
+from avisd.simrun import SimOptions, run_trials, sim_config
+from tests.conftest import run
+
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
+
+
+@pytest.fixture(scope="module")
+def trial() -> dict[str, Any]:
+    from hal.sim import load_scenario
+
+    opts = SimOptions(scenario=load_scenario("exp1-minus45"), scenario_name="exp1-minus45", trials=1, seed=0)
+    result = run(run_trials(sim_config(Config()), opts))
+    return dict(result["trials"][0])
+
+
+def test_the_robot_crosses_the_minus45_corner_and_reaches_the_goal(trial: dict[str, Any]) -> None:
+    assert trial["success"], trial["failure"]
+
+
+def test_one_foot_is_attached_at_every_tick_of_the_descent(trial: dict[str, Any]) -> None:
+    assert trial["min_attached_feet"] >= 1
+
+
+def test_the_controller_never_asks_to_drop_the_last_foot(trial: dict[str, Any]) -> None:
+    assert trial["interlock_refusals"] == 0
+
+
+def test_mose_sees_the_drop_and_sisn2_hands_back_to_crawling(trial: dict[str, Any]) -> None:
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(4, True)]
+
+
+def test_the_transition_is_no_slower_than_the_papers_87_s(trial: dict[str, Any]) -> None:
+    (t,) = trial["transitions"]
+    assert t["duration_s"] <= 87.0
+    assert t["distance_mm"] > 300.0  # both feet end on the descending pipe, past the corner

@@ -710,9 +710,8 @@ def run_bench(
     result: dict[str, Any] = {"quick": opts.quick, "machine": _machine()}
     say(f"controller.step x {opts.controller_ticks}")
     result["controller_step_us"] = bench_controller(cfg, opts.controller_ticks)
-    say(f"daemon tick over the sim HAL x {opts.sim_ticks} (physics excluded)")
-    result["tick_us"] = asyncio.run(_sim_tick_run(cfg, opts.sim_ticks, TICK_SCENARIO))
-    result["tick_us"]["inline"] = asyncio.run(_sim_tick_run(cfg, opts.sim_ticks, TICK_SCENARIO, inline=True))
+    # The robot-side figures first, in a process that has not loaded the simulation (its heap makes
+    # the garbage collector's pauses longer than the daemon's own would be).
     say(f"daemon tick through the real drivers and pty emulators x {opts.emulated_ticks}")
     result["tick_emulated_us"] = bench_tick_emulated(cfg, opts.emulated_ticks)
     say(f"loop lateness, {opts.loop_s:g} s with a CPU hog, then the naive sleep(1/30) loop")
@@ -720,6 +719,9 @@ def run_bench(
     result["loop_lateness_ms"] = loop.pop("loop_lateness_ms")
     result["overruns"] = loop.pop("overruns")
     result["loop"] = loop
+    say(f"daemon tick over the sim HAL x {opts.sim_ticks} (physics excluded)")
+    result["tick_us"] = asyncio.run(_sim_tick_run(cfg, opts.sim_ticks, TICK_SCENARIO))
+    result["tick_us"]["inline"] = asyncio.run(_sim_tick_run(cfg, opts.sim_ticks, TICK_SCENARIO, inline=True))
     result["bus_time_ms"] = bench_bus_time(cfg)
     say(f"sim speed-up on {SPEEDUP_SCENARIO}, {opts.speedup_sim_s:g} s simulated")
     result["sim_speedup"] = asyncio.run(_speedup_run(cfg, opts.speedup_sim_s, SPEEDUP_SCENARIO))

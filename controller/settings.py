@@ -50,11 +50,12 @@ class ControllerSettings:
         ),
     )
     # OM 2: SISN0, 90..135 deg (IR1 and IR2 cues)
-    # IR0 within 20..60 mm and IR1 within 28..120 mm: SISN0 starts ~10 cm before the wall (its IR0-triggered
+    # IR0 within 60 mm and IR1 within 28..120 mm: SISN0 starts ~10 cm before the wall (its IR0-triggered
     # slide back then sets the distance); with IR1 alone (IR1 sees a wall from ~0.35 m) the robot stopped
     # beyond the wall reach. A wall reads IR1 ~ 1.41 x IR0 (28..85 mm here); a flange close ahead reads
-    # IR1 below IR0 (seen in the daemon run: IR0 43, IR1 17 mm), which the IR1 floor keeps out.
-    om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 20.0)
+    # IR1 below IR0 (seen in the daemon run: IR0 43, IR1 17 mm), which the IR1 floor keeps out. No IR0
+    # floor: the front swing resets MoSe's persistence and a floor let the robot walk into the wall.
+    om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 0.0)
     om2_ir0_max_mm: float = _win("OM 2 rule: filtered IR0 upper bound", 60.0)
     om2_ir1_min_mm: float = _win("OM 2 rule: filtered IR1 lower bound", 28.0)
     om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 120.0)
@@ -76,7 +77,11 @@ class ControllerSettings:
     om4_ir0_max_mm: float = _win("OM 4 rule: filtered IR0 upper bound", 400.0)
     om4_ir1_min_mm: float = _win("OM 4 rule: filtered IR1 lower bound", 380.0)
     om4_ir1_max_mm: float = _win("OM 4 rule: filtered IR1 upper bound", 400.0)
-    om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 90.0)
+    # IR2 >= 50 mm (was 90): a -45 elbow's crown curves away gradually (IR2 32 mm on the straight, 65 mm
+    # where the arc starts, 92 mm 15 mm later); at 90 LoCo had already stepped the front foot onto the arc,
+    # where it cannot seat, and never reached the double support MoSe needs (stuck). A bevel jumps from
+    # ~45 mm to nothing, so it is unaffected; a straight pipe reads 32 +- 2 mm.
+    om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 50.0)
     om4_ir2_max_mm: float = _win("OM 4 rule: filtered IR2 upper bound", 400.0)
     # OM 5: SISN3, obstacle/flange (close IR0, nothing above). The IR0 window also sets WHERE the crossing
     # starts: SISN3 swings the hind foot to 0.32 m beyond the front foot, so the flange face must be at most

@@ -335,6 +335,7 @@ def bench_tick_emulated(cfg: Config, n: int, attempts: int = 2) -> dict[str, Any
         **pct(out["ticks"], MED_P99, 1e6, 1),
         "ticks": len(out["ticks"]),
         "mode": out["status"]["mode"],
+        "servo_port": out["status"].get("ports", {}).get("servos", {}),  # e.g. a fall-back to Sync Read
         "how": "TickRecord phases, real drivers over pty emulators in a child process, WallClock 30 Hz",
     }
 

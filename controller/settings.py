@@ -50,12 +50,13 @@ class ControllerSettings:
         ),
     )
     # OM 2: SISN0, 90..135 deg (IR1 and IR2 cues)
-    # IR0 within 60 mm and IR1 within 28..120 mm: SISN0 starts ~10 cm before the wall (its IR0-triggered
+    # IR0 within 20..60 mm and IR1 within 28..120 mm: SISN0 starts ~10 cm before the wall (its IR0-triggered
     # slide back then sets the distance); with IR1 alone (IR1 sees a wall from ~0.35 m) the robot stopped
     # beyond the wall reach. A wall reads IR1 ~ 1.41 x IR0 (28..85 mm here); a flange close ahead reads
-    # IR1 below IR0 (seen in the daemon run: IR0 43, IR1 17 mm), which the IR1 floor keeps out. No IR0
-    # floor: the front swing resets MoSe's persistence and a floor let the robot walk into the wall.
-    om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 0.0)
+    # IR1 below IR0 (seen in the daemon run: IR0 43, IR1 17 mm), which the IR1 floor keeps out; the IR0
+    # floor keeps out a flange's rim seen from very near (with OM 5 moved nearer, OM 2 fired on a flange
+    # without it). exp1-plus90 behaves the same with floor 0 or 20.
+    om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 20.0)
     om2_ir0_max_mm: float = _win("OM 2 rule: filtered IR0 upper bound", 60.0)
     om2_ir1_min_mm: float = _win("OM 2 rule: filtered IR1 lower bound", 28.0)
     om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 120.0)

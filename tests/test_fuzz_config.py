@@ -83,8 +83,8 @@ documents = st.dictionaries(st.one_of(st.sampled_from(sorted(REFERENCE)), names)
 
 
 def _odd_key(doc: dict[str, Any] | None) -> bool:
-    """A key the loader does not yet quote in its messages: empty, or holding a line break (a known gap)."""
-    return doc is not None and any(p[-1] == "" or any(c in p[-1] for c in "\r\n") for p in _paths(doc))
+    """A key the loader does not name yet: the empty key (a known gap, see the xfail test below)."""
+    return doc is not None and any(p[-1] == "" for p in _paths(doc))
 
 
 def check_outcome(text: str, doc: dict[str, Any] | None) -> None:
@@ -95,14 +95,15 @@ def check_outcome(text: str, doc: dict[str, Any] | None) -> None:
         message = str(exc)
         assert message.startswith("fuzz.toml: ")
         if _odd_key(doc):
-            return  # see the xfail tests below: such keys are not quoted yet
+            return  # see the xfail test below: an empty key is not named yet
         assert "\n" not in message and "\r" not in message, message
         if exc.key == "":
             assert doc is None or exc.message.startswith("TOML syntax error"), message
             return
         assert doc is not None, message
         tops = [*doc, "joints"]  # joints.Mx: a missing joint (the cross-section check)
-        assert any(exc.key == k or exc.key.startswith((f"{k}.", f"{k}[")) for k in tops), message
+        quoted = exc.key.startswith('"')  # a key that is not a bare key is quoted, e.g. "a\nb"
+        assert quoted or any(exc.key == k or exc.key.startswith((f"{k}.", f"{k}[")) for k in tops), message
         return
     assert isinstance(cfg, Config)
 
@@ -202,7 +203,6 @@ def test_an_empty_key_is_named_in_the_error():
     assert info.value.key != ""
 
 
-@pytest.mark.xfail(reason="avisd.config does not quote a key holding a newline: the error spans two lines")
 def test_a_key_with_a_newline_gives_a_one_line_error():
     with pytest.raises(ConfigError) as info:
         configmod.loads('[loop]\n"period\\ns" = 1\n', "fuzz.toml")

@@ -3,12 +3,16 @@ checked at every tick.
 
 What runs: the real Daemon (loop, supervisor, interlock, IAMNC controller) on the WallClock at the
 configured 30 Hz, over the real drivers (DynamixelServoBus via dynamixel-sdk, SerialSensorBoard via
-pyserial, GpioMagnets on gpiozero's MockFactory) talking to stream E's pty emulators in this process
-(`hal.emulated.make_emulated_hal`) with their standalone plant: servos move toward their goals at
-profile speed, the sensor board streams a fixed healthy scene (feet on steel, nothing in IR range).
-There is no physics world behind the emulators yet (`avisd sim --devices emulated` needs stream E's
-`make_emulated_sim_hal`), so "falls" are judged from the daemon's side only: a tick with no foot
-attached (magnet on and steel under it) counts as a fall.
+pyserial, magnets) talking to stream E's pty emulators in this process. Two worlds behind them:
+- "standalone" (default, fast): `hal.emulated.make_emulated_hal` with the emulators' own plant (servos
+  move toward their goals at profile speed; the board streams a fixed healthy scene: feet on steel,
+  nothing in IR range) and GpioMagnets on a MockFactory. No physics: a fall is judged from the
+  daemon's side (a tick with no foot attached: magnet on and steel under it).
+- "sim": `hal.emulated.make_emulated_sim_hal`, the emulators backed by the MuJoCo world (what
+  `avisd sim --devices emulated` runs) on the "straight" scenario; a fall is also the world's ground
+  truth (no foot attached, or check_outcome() == "fell").
+"SIGTERM mid-transition" is SIGTERM mid-gait (RUN): neither world puts an obstacle in front of the robot
+within a schedule's few seconds.
 
 Faults (a schedule draws 1-3 of them at random ticks, from `random.Random(seed, index)`):
   transient (must be absorbed: no FAULT): servo_timeout (1-2 replies dropped), servo_bad_crc (1-2
@@ -220,6 +224,7 @@ class Injector:
         self.first_persistent: int | None = None  # run tick of the first persistent fault
         self.deadline: int | None = None
         self.deadline_in_ran_ticks = False
+        self.fell = False
         self.held_goal: np.ndarray | None = None
         self.prev_magnets: tuple[bool, bool] | None = None
         self.undo: list[tuple[int, Callable[[], None]]] = []
@@ -250,6 +255,14 @@ class Injector:
         self.result.violations.append(Violation(name, k, detail))
 
     def _check(self, rec: TickRecord, k: int) -> None:
+        truth = getattr(self.devices, "world", None) if self.devices is not None else None
+        if truth is not None:  # the MuJoCo world behind the emulators: ground truth
+            outcome = truth.check_outcome()
+            if not any(truth.feet_attached()) or (outcome is not None and outcome[0] == "fell"):
+                if not self.fell:
+                    self.result.falls += 1
+                    self._violate("foot", k, f"world: no foot attached ({outcome})")
+                self.fell = True
         steel = rec.sensors.steel if rec.sensors is not None else (True, True)
         need_steel = self.cfg.interlock.require_steel
         attached = [m and (s or not need_steel) for m, s in zip(rec.applied_magnets, steel, strict=True)]
@@ -383,9 +396,20 @@ async def _abuse_socket(path: str, seed: int) -> None:
 
 
 async def run_schedule(
-    schedule: Schedule, cfg: Config, controller: Any, *, socket_dir: str | None = None
+    schedule: Schedule,
+    cfg: Config,
+    controller: Any,
+    *,
+    socket_dir: str | None = None,
+    world: str = "standalone",
+    scenario: str = "straight",
 ) -> ScheduleResult:
-    """One schedule: fresh emulators, fresh Daemon (autostart), invariants at every tick."""
+    """One schedule: fresh emulators, fresh Daemon (autostart), invariants at every tick.
+
+    world = "standalone": the emulators' own plant and fixed scene; "sim": the emulators backed by the
+    MuJoCo world (`hal.emulated.make_emulated_sim_hal`, what `avisd sim --devices emulated` runs), so a
+    fall is the world's ground truth (no foot attached, or check_outcome() == "fell").
+    """
     from hal.dynamixel import control_table as ct
     from hal.emulated import make_emulated_hal
 
@@ -394,9 +418,19 @@ async def run_schedule(
     from hal.magnets import GpioMagnets, make_pin_factory
 
     clock = WallClock()
-    hal = make_emulated_hal(cfg, clock=clock.now)
-    pins: Any = make_pin_factory("mock")  # ours: its pin levels stay readable after the magnets close
-    hal.magnets = GpioMagnets(cfg.magnets, pin_factory=pins)
+    pins: Any = None
+    gpio: GpioMagnets | None = None
+    if world == "sim":
+        from hal.emulated import make_emulated_sim_hal
+
+        hal = make_emulated_sim_hal(
+            scenario, seed=schedule.seed, trial=schedule.index, clock=clock.now, config=cfg
+        )
+    else:
+        hal = make_emulated_hal(cfg, clock=clock.now)
+        pins = make_pin_factory("mock")  # ours: its pin levels stay readable after the magnets close
+        gpio = GpioMagnets(cfg.magnets, pin_factory=pins)
+        hal.magnets = gpio
     injector = Injector(schedule, cfg, hal, result)
     needs_socket = any(f.kind == "socket_abuse" for f in schedule.faults)
     socket_path = os.path.join(socket_dir, f"c{schedule.index}.sock") if needs_socket and socket_dir else None
@@ -442,7 +476,8 @@ async def run_schedule(
         loop.remove_signal_handler(signal.SIGTERM)
         devices: Any = hal.world
         devices.stop()
-        hal.magnets.release_pins()
+        if gpio is not None:
+            gpio.release_pins()
     result.overruns = int(status.get("loop", {}).get("overruns", 0))
     result.wall_s = time.perf_counter() - wall0
     _check_reports(logs, status, result)
@@ -507,8 +542,11 @@ def _check_sigterm(
                 result.violations.append(
                     Violation("sigterm", result.ticks, f"{name} goal {err} ticks from present after SIGTERM")
                 )
-    active_high = cfg.magnets.active_high
-    now = tuple(bool(pins.pin(p).state) == active_high for p in (cfg.magnets.front_pin, cfg.magnets.hind_pin))
+    if pins is None:  # the sim world's magnets: their state is readable after close
+        now = tuple(bool(x) for x in hal.magnets.state().on)
+    else:
+        pin_numbers = (cfg.magnets.front_pin, cfg.magnets.hind_pin)
+        now = tuple(bool(pins.pin(p).state) == cfg.magnets.active_high for p in pin_numbers)
     if injector.sigterm_magnets is not None and now != injector.sigterm_magnets:
         result.violations.append(
             Violation("sigterm", result.ticks, f"magnets {injector.sigterm_magnets} -> {now} on SIGTERM")
@@ -543,6 +581,7 @@ class CampaignReport:
     seed: int
     results: list[ScheduleResult]
     wall_s: float
+    world: str = "standalone"
 
     def summary(self) -> dict[str, Any]:
         by_invariant: Counter[str] = Counter()
@@ -574,8 +613,12 @@ class CampaignReport:
             "overruns": sum(r.overruns for r in self.results),
             "hold_retries": sum(r.hold_retries for r in self.results),
             "wall_s": round(self.wall_s, 1),
-            "what_runs": "real Daemon + real drivers over in-process pty emulators (standalone plant), "
-            "WallClock 30 Hz; no physics world",
+            "what_runs": "real Daemon + real drivers over in-process pty emulators, WallClock 30 Hz, "
+            + (
+                "backed by the MuJoCo world (straight scenario): falls are ground truth"
+                if self.world == "sim"
+                else "standalone plant and fixed sensor scene (no physics world)"
+            ),
         }
 
     def as_dict(self) -> dict[str, Any]:
@@ -590,6 +633,7 @@ async def run_campaign(
     ticks: int = 90,
     kinds: tuple[str, ...] = KINDS,
     on_result: Callable[[ScheduleResult], None] | None = None,
+    world: str = "standalone",
 ) -> CampaignReport:
     cfg = cfg or Config()
     controller = IAMNCController(cfg.controller)  # loaded once; the daemon holds the state
@@ -597,11 +641,13 @@ async def run_campaign(
     results = []
     with tempfile.TemporaryDirectory(prefix="avc", dir="/tmp") as d:
         for i in range(schedules):
-            r = await run_schedule(make_schedule(seed, i, ticks, kinds=kinds), cfg, controller, socket_dir=d)
+            r = await run_schedule(
+                make_schedule(seed, i, ticks, kinds=kinds), cfg, controller, socket_dir=d, world=world
+            )
             results.append(r)
             if on_result is not None:
                 on_result(r)
-    return CampaignReport(seed, results, time.perf_counter() - wall0)
+    return CampaignReport(seed, results, time.perf_counter() - wall0, world)
 
 
 def format_report(report: CampaignReport) -> str:

@@ -169,3 +169,11 @@ def test_each_transient_fault_is_absorbed_without_fault(kind):
     report = asyncio.run(campaign.run_campaign(1, seed=12, ticks=50, kinds=(kind,)))
     (r,) = report.results
     assert r.fault_tick is None and r.violations == [], campaign.format_report(report)
+
+
+@pytest.mark.slow
+def test_campaign_over_the_emulators_backed_by_the_mujoco_world_has_no_falls_or_violations():
+    report = asyncio.run(campaign.run_campaign(2, seed=4, ticks=60, world="sim"))
+    s = report.summary()
+    assert (s["crashes"], s["falls"], s["invariant_violations"]) == (0, 0, 0), campaign.format_report(report)
+    assert "MuJoCo" in s["what_runs"]

@@ -1,4 +1,4 @@
-"""`avisd campaign [--schedules N] [--seed S] [--ticks T] [--json]`: the long fault campaign.
+"""`avisd campaign [--schedules N] [--seed S] [--ticks T] [--world W] [--json]`: the fault campaign.
 
 Rules: imports avisd.campaign only when run; logs from the daemons under test are captured (they are
 checked, not printed); one line per schedule on stderr as it finishes; with --json stdout carries exactly
@@ -20,6 +20,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default %(default)s)")
     p.add_argument("--ticks", type=int, default=90, help="ticks per schedule at 30 Hz (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument(
+        "--world",
+        choices=("standalone", "sim"),
+        default="standalone",
+        help="standalone: the emulators' own plant; sim: emulators backed by the MuJoCo world",
+    )
     p.add_argument("--config", metavar="PATH", default=None, help="config file ([loop], [dynamixel], ...)")
     p.set_defaults(func=_main)
 
@@ -42,7 +48,9 @@ def _main(args: argparse.Namespace) -> int:
         )
 
     report = asyncio.run(
-        campaign.run_campaign(args.schedules, args.seed, cfg, ticks=args.ticks, on_result=progress)
+        campaign.run_campaign(
+            args.schedules, args.seed, cfg, ticks=args.ticks, on_result=progress, world=args.world
+        )
     )
     if args.json:
         sys.stdout.write(campaign.report_json(report) + "\n")

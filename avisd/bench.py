@@ -271,10 +271,14 @@ def emulators_process(
 
 
 def emulated_config(cfg: Config, dxl: str, sb: str) -> Config:
+    """The config pointed at the emulators. Like hal.emulated, the SDK gets its default 16 ms latency
+    timer (34 ms reply timeouts) instead of the U2D2's 1 ms: the "servos" are a Python thread on a
+    shared host, and a late emulator is not a missing servo (the bus deadline still bounds each call)."""
+    latency_ms = max(cfg.dynamixel.latency_timer_ms, 16)
     return dataclasses.replace(
         cfg,
         hal=dataclasses.replace(cfg.hal, kind="real"),
-        dynamixel=dataclasses.replace(cfg.dynamixel, port=dxl),
+        dynamixel=dataclasses.replace(cfg.dynamixel, port=dxl, latency_timer_ms=latency_ms),
         sensorboard=dataclasses.replace(cfg.sensorboard, port=sb),
         magnets=dataclasses.replace(cfg.magnets, pin_factory="mock"),
     )
@@ -669,7 +673,8 @@ def _toml_sim() -> str:
 def _toml_real(dxl: str, sb: str) -> str:
     return (
         '[hal]\nkind = "real"\n\n[logging]\nlevel = "warning"\nformat = "json"\n\n'
-        f'[dynamixel]\nport = "{dxl}"\n\n[sensorboard]\nport = "{sb}"\n\n[magnets]\npin_factory = "mock"\n'
+        f'[dynamixel]\nport = "{dxl}"\nlatency_timer_ms = 16\n\n'
+        f'[sensorboard]\nport = "{sb}"\n\n[magnets]\npin_factory = "mock"\n'
     )
 
 

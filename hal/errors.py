@@ -6,7 +6,7 @@
     ├── CommError                 a transient communication failure (timeout, CRC, short frame): counted
     │   └── DeadlineExceeded      a blocking call did not finish within its per-tick deadline
     ├── DeviceFault               a latched device fault (servo hardware error, sensor board fault)
-    └── SafetyRefused             the HAL refused an action that would be unsafe (e.g. releasing the last foot)
+    └── SafetyRefused             the HAL refused an unsafe action (e.g. releasing the last foot)
 
 Rules: CommError is transient and budgeted by the caller; DeviceFault and DeviceMissing latch FAULT.
 Communication errors are not motor errors: a bad CRC is a CommError, an overload is a DeviceFault.

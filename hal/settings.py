@@ -23,22 +23,27 @@ class JointSettings:
     """One joint M0..M5: which servo drives it and how joint angles map onto it."""
 
     id: int = field(default=1, metadata=_m("Dynamixel ID on the bus", min=0, max=252))
-    model: str = field(
-        default="XM540-W270", metadata=_m("servo model", choices=("XM540-W270", "XM430-W350"))
-    )
+    model: str = field(default="XM540-W270", metadata=_m("servo model", choices=("XM540-W270", "XM430-W350")))
     zero_offset_rad: float = field(
-        default=0.0, metadata=_m("servo angle (rad from tick 2048) at joint angle 0", "rad", min=-3.1416, max=3.1416)
+        default=0.0,
+        metadata=_m("servo angle (rad from tick 2048) at joint angle 0", "rad", min=-3.1416, max=3.1416),
     )
-    direction: int = field(default=1, metadata=_m("+1 or -1: servo angle = direction*joint + offset", choices=(1, -1)))
+    direction: int = field(
+        default=1, metadata=_m("+1 or -1: servo angle = direction*joint + offset", choices=(1, -1))
+    )
     min_rad: float = field(default=-3.14, metadata=_m("lower joint limit", "rad", min=-3.1416, max=3.1416))
     max_rad: float = field(default=3.14, metadata=_m("upper joint limit", "rad", min=-3.1416, max=3.1416))
-    home_rad: float = field(default=0.0, metadata=_m("home posture (neural.md 2.3)", "rad", min=-3.1416, max=3.1416))
+    home_rad: float = field(
+        default=0.0, metadata=_m("home posture (neural.md 2.3)", "rad", min=-3.1416, max=3.1416)
+    )
 
     def validate(self) -> None:
         if self.min_rad >= self.max_rad:
             raise ValueError(f"min_rad: must be below max_rad ({self.max_rad}), got {self.min_rad}")
         if not self.min_rad <= self.home_rad <= self.max_rad:
-            raise ValueError(f"home_rad: must be within [{self.min_rad}, {self.max_rad}], got {self.home_rad}")
+            raise ValueError(
+                f"home_rad: must be within [{self.min_rad}, {self.max_rad}], got {self.home_rad}"
+            )
 
 
 MODEL_NUMBERS: dict[str, int] = {"XM540-W270": 1120, "XM430-W350": 1020}
@@ -64,22 +69,35 @@ class DynamixelSettings:
     )
     baud: int = field(
         default=1_000_000,
-        metadata=_m("bus baud rate", "bit/s", choices=(57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)),
+        metadata=_m(
+            "bus baud rate", "bit/s", choices=(57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+        ),
     )
-    latency_timer_ms: int = field(default=1, metadata=_m("expected FTDI latency timer (udev sets it)", "ms", min=1, max=16))
-    deadline_s: float = field(default=0.020, metadata=_m("per-call deadline of the bus worker", "s", min=0.002, max=0.5))
-    watchdog_s: float = field(default=0.2, metadata=_m("Bus Watchdog (98) armed in RUN, unit 20 ms", "s", min=0.02, max=2.54))
+    latency_timer_ms: int = field(
+        default=1, metadata=_m("expected FTDI latency timer (udev sets it)", "ms", min=1, max=16)
+    )
+    deadline_s: float = field(
+        default=0.020, metadata=_m("per-call deadline of the bus worker", "s", min=0.002, max=0.5)
+    )
+    watchdog_s: float = field(
+        default=0.2, metadata=_m("Bus Watchdog (98) armed in RUN, unit 20 ms", "s", min=0.02, max=2.54)
+    )
     error_budget: int = field(
-        default=5, metadata=_m("transient comm errors tolerated within budget_window_s before FAULT", min=0, max=1000)
+        default=5,
+        metadata=_m("transient comm errors tolerated within budget_window_s before FAULT", min=0, max=1000),
     )
-    budget_window_s: float = field(default=1.0, metadata=_m("window of the comm-error budget", "s", min=0.1, max=60.0))
+    budget_window_s: float = field(
+        default=1.0, metadata=_m("window of the comm-error budget", "s", min=0.1, max=60.0)
+    )
     hardware_error_period_s: float = field(
         default=0.5, metadata=_m("how often Hardware Error Status (70) is read", "s", min=0.0, max=10.0)
     )
     profile_velocity_rad_s: float = field(
         default=2.0, metadata=_m("Profile Velocity (112) written at open", "rad/s", min=0.0, max=10.0)
     )
-    fast_sync_read: bool = field(default=True, metadata=_m("try Fast Sync Read (0x8A) first, fall back to Sync Read"))
+    fast_sync_read: bool = field(
+        default=True, metadata=_m("try Fast Sync Read (0x8A) first, fall back to Sync Read")
+    )
 
 
 @dataclass(frozen=True)
@@ -87,11 +105,22 @@ class SensorBoardSettings:
     """The Arduino Nano sensor board link. Filled in by the real-HAL work (issue 6)."""
 
     port: str = field(default="/dev/avis-sensors", metadata=_m("serial device (udev symlink)"))
-    baud: int = field(default=115_200, metadata=_m("serial baud rate", "bit/s", choices=(57600, 115200, 230400, 500000, 1_000_000)))
-    max_frame_age_s: float = field(default=0.1, metadata=_m("older newest frame = sensor fault", "s", min=0.01, max=5.0))
-    max_seq_gap: int = field(default=3, metadata=_m("missing frames in a row tolerated before a sensor fault", min=0, max=255))
-    reopen_backoff_s: float = field(default=0.5, metadata=_m("first back-off when reopening an unplugged board", "s", min=0.05, max=10.0))
-    reopen_backoff_max_s: float = field(default=5.0, metadata=_m("largest reopen back-off", "s", min=0.1, max=60.0))
+    baud: int = field(
+        default=115_200,
+        metadata=_m("serial baud rate", "bit/s", choices=(57600, 115200, 230400, 500000, 1_000_000)),
+    )
+    max_frame_age_s: float = field(
+        default=0.1, metadata=_m("older newest frame = sensor fault", "s", min=0.01, max=5.0)
+    )
+    max_seq_gap: int = field(
+        default=3, metadata=_m("missing frames in a row tolerated before a sensor fault", min=0, max=255)
+    )
+    reopen_backoff_s: float = field(
+        default=0.5, metadata=_m("first back-off when reopening an unplugged board", "s", min=0.05, max=10.0)
+    )
+    reopen_backoff_max_s: float = field(
+        default=5.0, metadata=_m("largest reopen back-off", "s", min=0.1, max=60.0)
+    )
 
 
 @dataclass(frozen=True)

@@ -78,11 +78,12 @@ class ControllerSettings:
     om4_ir0_max_mm: float = _win("OM 4 rule: filtered IR0 upper bound", 400.0)
     om4_ir1_min_mm: float = _win("OM 4 rule: filtered IR1 lower bound", 380.0)
     om4_ir1_max_mm: float = _win("OM 4 rule: filtered IR1 upper bound", 400.0)
-    # IR2 >= 50 mm (was 90): a -45 elbow's crown curves away gradually (IR2 32 mm on the straight, 65 mm
+    # IR2 >= 70 mm (was 90): a -45 elbow's crown curves away gradually (IR2 32 mm on the straight, 65 mm
     # where the arc starts, 92 mm 15 mm later); at 90 LoCo had already stepped the front foot onto the arc,
-    # where it cannot seat, and never reached the double support MoSe needs (stuck). A bevel jumps from
-    # ~45 mm to nothing, so it is unaffected; a straight pipe reads 32 +- 2 mm.
-    om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 50.0)
+    # where it cannot seat, and never reached the double support MoSe needs (stuck). Not lower: an IR
+    # dropout (raw 0 = nothing = 400 mm) lifts the filtered IR2 to ~70 for a tick, and at 50 two dropouts
+    # kept it above the window for the 15 persistence ticks on a straight pipe (OM 4 fired there).
+    om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 70.0)
     om4_ir2_max_mm: float = _win("OM 4 rule: filtered IR2 upper bound", 400.0)
     # OM 5: SISN3, obstacle/flange (close IR0, nothing above). The IR0 window also sets WHERE the crossing
     # starts: SISN3 swings the hind foot to 0.32 m beyond the front foot, so the flange face must be at most

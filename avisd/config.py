@@ -12,6 +12,10 @@ Rules:
   that span sections (servo ids unique across [joints.*]) live here.
 - `reference_toml()` renders every key with its doc, unit, range and default as comments; the repo's
   config.toml is exactly that text (a test keeps it current), so nobody edits it by hand.
+- A top-level `include = ["mose-calibration.toml", ...]` merges other files under this one: paths are
+  relative to the including file, included files are merged first (in order, each expanding its own
+  includes), then the including file's own keys win, table by table (deep merge; arrays replace). An error
+  in a key names the file that set it; a missing included file or an include cycle is one ConfigError.
 """
 
 from __future__ import annotations
@@ -373,24 +377,11 @@ def _check_cross_sections(cfg: Config, path: str) -> None:
         seen[joint.id] = name
 
 
-def config_from_dict(data: Mapping[str, Any], path: str = "<config>") -> Config:
-    """Validate a parsed TOML document into a Config; raises ConfigError."""
-    cfg = _Loader(path).section(Config, Config(), dict(data), "")
-    _check_cross_sections(cfg, path)
-    return typing.cast(Config, cfg)
+INCLUDE_KEY = "include"
 
 
-def loads(text: str, path: str = "<config>") -> Config:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, "", f"TOML syntax error: {exc}") from None
-    return config_from_dict(data, path)
-
-
-def load(path: str | Path) -> Config:
-    """Read and validate one config file; every problem is a one-line ConfigError."""
-    p = Path(path)
+def _read_toml(p: Path) -> dict[str, Any]:
+    """One TOML file as a dict; every problem is a one-line ConfigError naming the file."""
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -401,7 +392,122 @@ def load(path: str | Path) -> Config:
         raise ConfigError(str(p), "", "permission denied") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(str(p), "", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return loads(text, str(p))
+    return _parse_toml(text, str(p))
+
+
+def _parse_toml(text: str, path: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, "", f"TOML syntax error: {exc}") from None
+
+
+def _include_paths(data: Mapping[str, Any], path: str) -> list[Path]:
+    """The files `include` names, resolved against the including file's directory."""
+    value = data.get(INCLUDE_KEY, [])
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list):
+        raise ConfigError(path, INCLUDE_KEY, f"expected an array of file paths, got {_got(value)}")
+    base = Path(path).parent if not path.startswith("<") else Path.cwd()
+    paths = []
+    for i, item in enumerate(value):
+        if not isinstance(item, str) or not item:
+            raise ConfigError(path, f"{INCLUDE_KEY}[{i}]", f"expected a file path, got {_got(item)}")
+        paths.append(base / Path(item).expanduser())
+    return paths
+
+
+def _merge(
+    into: dict[str, Any], data: Mapping[str, Any], source: str, origin: dict[str, str], key: str = ""
+) -> None:
+    """Deep-merge `data` into `into` (tables merge, anything else replaces) and note who set each key."""
+    for name, value in data.items():
+        k = _join(key, name)
+        origin[k] = source
+        if isinstance(value, dict) and isinstance(into.get(name), dict):
+            _merge(into[name], value, source, origin, k)
+        elif isinstance(value, dict):
+            into[name] = {}
+            _merge(into[name], value, source, origin, k)
+        else:
+            into[name] = value
+
+
+def _expand(
+    data: Mapping[str, Any], path: str, origin: dict[str, str], chain: tuple[Path, ...]
+) -> dict[str, Any]:
+    """`data` with its includes merged under it (recursively); fills origin: key path -> file."""
+    own = {k: v for k, v in data.items() if k != INCLUDE_KEY}
+    if INCLUDE_KEY not in data:
+        merged: dict[str, Any] = {}
+        _merge(merged, own, path, origin)
+        return merged
+    merged = {}
+    for i, inc in enumerate(_include_paths(data, path)):
+        resolved = inc.resolve()
+        if resolved in chain:
+            loop = " -> ".join(str(p) for p in (*chain[chain.index(resolved) :], resolved))
+            raise ConfigError(path, f"{INCLUDE_KEY}[{i}]", f"include cycle: {loop}")
+        if not inc.is_file():
+            what = "is a directory, expected a TOML file" if inc.is_dir() else "no such file"
+            raise ConfigError(path, f"{INCLUDE_KEY}[{i}]", f"{inc}: {what}")
+        sub_origin: dict[str, str] = {}
+        sub = _expand(_read_toml(inc), str(inc), sub_origin, (*chain, resolved))
+        _merge_with_origin(merged, sub, sub_origin, origin)
+    _merge(merged, own, path, origin)
+    return merged
+
+
+def _merge_with_origin(
+    into: dict[str, Any], data: Mapping[str, Any], data_origin: Mapping[str, str], origin: dict[str, str]
+) -> None:
+    _merge(into, data, "", origin)
+    for k in list(origin):
+        if k in data_origin:
+            origin[k] = data_origin[k]
+
+
+def _source_of(key: str, origin: Mapping[str, str], default: str) -> str:
+    """The file that set `key` (or the nearest enclosing table it set)."""
+    k = key
+    while k:
+        if k in origin:
+            return origin[k]
+        cut = max(k.rfind("."), k.rfind("["))
+        k = k[:cut] if cut > 0 else ""
+    return default
+
+
+def config_from_dict(data: Mapping[str, Any], path: str = "<config>") -> Config:
+    """Validate a parsed TOML document into a Config (expanding `include`); raises ConfigError."""
+    if INCLUDE_KEY not in data:
+        cfg = _Loader(path).section(Config, Config(), dict(data), "")
+        _check_cross_sections(cfg, path)
+        return typing.cast(Config, cfg)
+    origin: dict[str, str] = {}
+    chain = (Path(path).resolve(),) if not path.startswith("<") else ()
+    merged = _expand(data, path, origin, chain)
+    try:
+        cfg = _Loader(path).section(Config, Config(), merged, "")
+        _check_cross_sections(cfg, path)
+    except ConfigError as exc:
+        source = _source_of(exc.key, origin, path)
+        if source == exc.path:
+            raise
+        raise ConfigError(source, exc.key, exc.message) from None
+    return typing.cast(Config, cfg)
+
+
+def loads(text: str, path: str = "<config>") -> Config:
+    """Validate TOML text; `include` paths are relative to `path`'s directory (the cwd for "<...>")."""
+    return config_from_dict(_parse_toml(text, path), path)
+
+
+def load(path: str | Path) -> Config:
+    """Read and validate one config file and its includes; every problem is a one-line ConfigError."""
+    p = Path(path)
+    return config_from_dict(_read_toml(p), str(p))
 
 
 # ------------------------------------------------------------------------------------------- rendering
@@ -471,6 +577,12 @@ def reference_toml() -> str:
         "# GENERATED by `avisd config reference` from the settings dataclasses; do not edit by hand.",
         "# Copy it to /etc/avisd/config.toml and change what differs on your robot; omitted keys",
         "# take the defaults shown here. Check a file with `avisd config check PATH`.",
+        "",
+        "# Other config files merged under this one, e.g. the MoSe thresholds written by",
+        "# `avisd calibrate mose`: paths relative to this file; included files are merged first, in",
+        "# order, and this file's own keys win, table by table. Top-level key: keep it above any [table].",
+        "# [array of file paths; default []]",
+        f"{INCLUDE_KEY} = []",
     ]
     hints = typing.get_type_hints(Config)
     for f in dataclasses.fields(Config):

@@ -191,6 +191,17 @@ def run_mose(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def include_hint(written: str) -> str:
+    """How to make the daemon use a written calibration (the config's top-level `include`)."""
+    line = f"include = [{json.dumps(str(Path(written).resolve()))}]"
+    return (
+        "to run with it, put this line at the top of the config, above any [table] (a path relative to\n"
+        "the config file works too; the config's own [controller] keys still win over the file's):\n"
+        f"  {line}\n"
+        "then check it: avisd config check CONFIG"
+    )
+
+
 def _as_json(result: Any, written: str | None, plotted: str | None, none_mm: float) -> dict[str, Any]:
     return {
         "test_accuracy": result.test_accuracy,
@@ -201,6 +212,7 @@ def _as_json(result: Any, written: str | None, plotted: str | None, none_mm: flo
         "confusion": {c: result.confusion[i].tolist() for i, c in enumerate(result.conditions)},
         "none_mm": none_mm,
         "written": written,
+        "include": f"include = [{json.dumps(str(Path(written).resolve()))}]" if written else None,
         "plot": plotted,
     }
 
@@ -231,7 +243,7 @@ def _print_report(result: Any, none_mm: float, written: str | None, plotted: str
         row = "".join(f"{v:>7d}" for v in result.confusion[i])
         print(f"  {c:<12}{CONDITIONS[c]:>4}  {row}")
     if written:
-        print(f"\nwrote {written}  (include it from the config: its [controller] keys override the defaults)")
+        print(f"\nwrote {written}\n{include_hint(written)}")
     else:
         print(f"\nnot written: held-out accuracy below {100 * bar:.1f} % (use --force to write anyway)")
     if plotted:

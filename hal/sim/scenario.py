@@ -22,6 +22,7 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -384,23 +385,32 @@ class Centreline:
         normal = np.array([-t[2], 0.0, t[0]])  # tangent turned +90 deg in the x-z plane
         return point, t, normal
 
+    # The piece vectors and squared lengths, computed once (the ground truth projects every tick).
+    @cached_property
+    def _ab_m(self) -> NDArray[np.float64]:
+        return self.b_m - self.a_m  # (n, 3)
+
+    @cached_property
+    def _length2_m2(self) -> NDArray[np.float64]:
+        return self.length_m**2  # (n,)
+
     def project_s(self, points_m: NDArray[np.float64]) -> NDArray[np.float64]:
         """Arc length of the nearest centreline point for each of (k, 3) points."""
-        ab = self.b_m - self.a_m  # (n, 3)
+        ab = self._ab_m
         rel = points_m[:, None, :] - self.a_m[None, :, :]  # (k, n, 3)
-        u = np.clip(np.einsum("knj,nj->kn", rel, ab) / (self.length_m**2), 0.0, 1.0)
-        dist2 = np.sum((rel - ab[None, :, :] * u[:, :, None]) ** 2, axis=2)
-        i = np.argmin(dist2, axis=1)
+        u = np.clip(np.einsum("knj,nj->kn", rel, ab) / self._length2_m2, 0.0, 1.0)
+        dist2 = np.add.reduce((rel - ab[None, :, :] * u[:, :, None]) ** 2, axis=2)  # = np.sum, no wrapper
+        i = dist2.argmin(axis=1)
         rows = np.arange(len(points_m))
         return np.asarray(self.s0_m[i] + u[rows, i] * self.length_m[i], dtype=np.float64)
 
     def project(self, p_m: NDArray[np.float64]) -> tuple[float, float]:
         """(arc length of the nearest centreline point, signed offset along the crown normal there)."""
-        ab = self.b_m - self.a_m
-        u = np.clip(np.einsum("ij,ij->i", p_m - self.a_m, ab) / (self.length_m**2), 0.0, 1.0)
+        ab = self._ab_m
+        u = np.clip(np.einsum("ij,ij->i", p_m - self.a_m, ab) / self._length2_m2, 0.0, 1.0)
         nearest = self.a_m + ab * u[:, None]
-        dist2 = np.sum((p_m - nearest) ** 2, axis=1)
-        i = int(np.argmin(dist2))
+        dist2 = np.add.reduce((p_m - nearest) ** 2, axis=1)
+        i = int(dist2.argmin())
         t = ab[i] / self.length_m[i]
         normal = np.array([-t[2], 0.0, t[0]])
         return float(self.s0_m[i] + u[i] * self.length_m[i]), float(np.dot(p_m - nearest[i], normal))

@@ -54,6 +54,13 @@ CONTACT_DIST_M = 0.0005
 PROGRESS_EVERY_CHUNKS = 15
 
 
+def _as_index(ids: NDArray[np.int64]) -> slice | NDArray[np.int64]:
+    """A basic slice equal to the index array `ids` when it is a contiguous ascending run, else `ids`."""
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
+
+
 @dataclass(frozen=True)
 class TrialDraw:
     """What (seed, trial) drew for this trial."""
@@ -109,6 +116,12 @@ class SimWorld:
         self._dadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in JOINTS])
         self._act = np.array([m.actuator(j).id for j in JOINTS])
         self._mag_act = np.array([m.actuator("magnet_front").id, m.actuator("magnet_hind").id])
+        # The same indices as basic slices where they are contiguous (they are in the shipped model): a
+        # slice reads a view instead of copying, which matters at ~10 array reads per tick.
+        self._q_ix = _as_index(self._qadr)
+        self._d_ix = _as_index(self._dadr)
+        self._a_ix = _as_index(self._act)
+        self._m_ix = _as_index(self._mag_act)
         self._foot_body = np.array([m.body(b).id for b in FOOT_BODIES])
         self._ir_site = np.array([m.site(n).id for n in IR_SITES])
         self._sole_site = np.array([m.site(n).id for n in SOLE_SITES])
@@ -120,9 +133,15 @@ class SimWorld:
         self._geom_foot = np.full(m.ngeom, -1)
         for k, b in enumerate(self._foot_body):
             self._geom_foot[m.geom_bodyid == b] = k
+        self._is_pipe_list: list[bool] = self._is_pipe.tolist()
+        self._geom_foot_list: list[int] = self._geom_foot.tolist()
         self._geomgroup = np.zeros(6, dtype=np.uint8)
         self._geomgroup[PIPE_GROUP] = 1
         self._ray_geom = np.zeros(1, dtype=np.int32)
+        # Ray origins are views into MjData (updated in place by every step); the directions (each site's
+        # z axis, the third column of site_xmat) are gathered per ray. Plain ints for the site ids.
+        self._ir_site_list: list[int] = self._ir_site.tolist()
+        self._sole_site_list: list[int] = self._sole_site.tolist()
         m.actuator_gainprm[self._mag_act, 0] = s.magnet_force_n * self.draw.magnet_force_scale
 
         is540 = np.array([j in XM540_JOINTS for j in JOINTS])
@@ -133,6 +152,13 @@ class SimWorld:
         self.max_speed_rad_s = (
             np.minimum(no_load, s.profile_velocity_rad_s) if s.profile_velocity_rad_s > 0 else no_load
         )
+        self._stall_over_kp = self.stall_nm / self.kp
+        self._overload_nm = s.overload_fraction * self.stall_nm
+        # Constant JointState fields, shared read-only (the sim has no voltage sag or heating).
+        self._voltage_v = np.full(6, 12.0)
+        self._temperature_c = np.full(6, 40.0)
+        self._voltage_v.flags.writeable = False
+        self._temperature_c.flags.writeable = False
         self._forcerange = m.actuator_forcerange[self._act].copy()
 
         # Servo model state.
@@ -186,34 +212,32 @@ class SimWorld:
                 self._chunk(self._chunk_steps)
 
     def _chunk(self, n: int) -> None:
+        # Runs once per tick: ufuncs on (6,) arrays, slices instead of index arrays, no np.clip wrapper
+        # (minimum/maximum give the same values for these nonzero bounds).
         m, d, s = self.model, self.data, self.settings
         dt = n * m.opt.timestep
-        q = d.qpos[self._qadr]
+        q = d.qpos[self._q_ix]  # a view: read before the step only
         on = self.torque_on
-        step = np.clip(
-            self.goal_rad - self.setpoint_rad, -self.max_speed_rad_s * dt, self.max_speed_rad_s * dt
-        )
+        lim = self.max_speed_rad_s * dt
+        step = np.minimum(np.maximum(self.goal_rad - self.setpoint_rad, -lim), lim)
         self.setpoint_rad = np.where(on, self.setpoint_rad + step, q)
         if s.integral_time_s > 0:
-            limit = self.stall_nm / self.kp
-            self.integral_rad = np.where(
-                on,
-                np.clip(self.integral_rad + (self.setpoint_rad - q) * dt / s.integral_time_s, -limit, limit),
-                0.0,
-            )
-        d.ctrl[self._act] = self.setpoint_rad + self.integral_rad
+            limit = self._stall_over_kp
+            integral = self.integral_rad + (self.setpoint_rad - q) * dt / s.integral_time_s
+            self.integral_rad = np.where(on, np.minimum(np.maximum(integral, -limit), limit), 0.0)
+        d.ctrl[self._a_ix] = self.setpoint_rad + self.integral_rad
         self._update_magnets()
         mujoco.mj_step(m, d, nstep=n)
         self._steps += n
-        force = d.actuator_force[self._act]
-        self.peak_torque_nm = np.maximum(self.peak_torque_nm, np.abs(force))
-        at_stall = on & (np.abs(force) >= s.overload_fraction * self.stall_nm)
+        abs_force = np.abs(d.actuator_force[self._a_ix])
+        self.peak_torque_nm = np.maximum(self.peak_torque_nm, abs_force)
+        at_stall = on & (abs_force >= self._overload_nm)
         self._stall_time_s = np.where(at_stall, self._stall_time_s + dt, 0.0)
         tripped = at_stall & (self._stall_time_s > s.overload_s)
-        if tripped.any():
+        if np.count_nonzero(tripped):
             for j in np.flatnonzero(tripped):
                 self._torque_off(int(j))
-        t = self.sim_time_s
+        t = float(d.time)
         if any(self.feet_in_contact()):
             self._last_contact_s = t
         self._chunks += 1
@@ -236,18 +260,20 @@ class SimWorld:
 
     def joint_state(self) -> JointState:
         with self._lock:
-            q = self.data.qpos[self._qadr]
-            qd = self.data.qvel[self._dadr]
-            force = self.data.actuator_force[self._act]
+            d = self.data
+            q = d.qpos[self._q_ix]
+            qd = d.qvel[self._d_ix]
+            force = d.actuator_force[self._a_ix]
+            # np.rint is what np.round(x) (0 decimals) calls, without the Python wrapper.
             return JointState(
-                position_rad=np.round(q / TICK_RAD) * TICK_RAD,
-                velocity_rad_s=np.round(qd / VELOCITY_UNIT_RAD_S) * VELOCITY_UNIT_RAD_S,
-                current_a=np.round(force / self.stall_nm * self.stall_current_a / CURRENT_UNIT_A)
+                position_rad=np.rint(q / TICK_RAD) * TICK_RAD,
+                velocity_rad_s=np.rint(qd / VELOCITY_UNIT_RAD_S) * VELOCITY_UNIT_RAD_S,
+                current_a=np.rint(force / self.stall_nm * self.stall_current_a / CURRENT_UNIT_A)
                 * CURRENT_UNIT_A,
-                voltage_v=np.full(6, 12.0),
-                temperature_c=np.full(6, 40.0),
-                hardware_error_raw=tuple(int(x) for x in self.hardware_error_raw),
-                torque_on=tuple(bool(x) for x in self.torque_on),
+                voltage_v=self._voltage_v,
+                temperature_c=self._temperature_c,
+                hardware_error_raw=tuple(self.hardware_error_raw.tolist()),
+                torque_on=tuple(self.torque_on.tolist()),
             )
 
     def set_goals(self, goal_rad: NDArray[np.float64]) -> None:
@@ -297,13 +323,13 @@ class SimWorld:
             1.0, ((s.magnet_full_gap_mm + s.magnet_gap_scale_mm) / (g + s.magnet_gap_scale_mm)) ** 2
         )
         factor = np.where(g > s.magnet_range_mm, 0.0, factor)
-        self.data.ctrl[self._mag_act] = np.where(self.magnet_on, factor, 0.0)
+        self.data.ctrl[self._m_ix] = np.where(self.magnet_on, factor, 0.0)
 
     def power_w(self) -> float:
         """Electrical power estimate for cost of transport: 12 V times the servos' |current| plus the
         magnets that are on (SimSettings.magnet_power_w each). A model, not a measurement."""
         with self._lock:
-            force = np.abs(self.data.actuator_force[self._act])
+            force = np.abs(self.data.actuator_force[self._a_ix])
             servo_w = float(np.sum(12.0 * force / self.stall_nm * self.stall_current_a))
             return servo_w + float(np.sum(self.magnet_on)) * self.settings.magnet_power_w
 
@@ -314,7 +340,7 @@ class SimWorld:
             self.model,
             d,
             d.site_xpos[site],
-            d.site_xmat[site].reshape(3, 3)[:, 2].copy(),
+            d.site_xmat[site, 2::3].copy(),  # the site's z axis: column 2 of the row-major 3x3
             self._geomgroup,
             1,
             -1,
@@ -322,14 +348,21 @@ class SimWorld:
         )
         return float(dist)
 
+    def _rays_m(self, sites: list[int]) -> list[float]:
+        """mj_ray along each site's z axis (as _ray_m), origins and directions gathered once."""
+        m, d = self.model, self.data
+        pnts = d.site_xpos[sites]
+        vecs = np.ascontiguousarray(d.site_xmat[sites][:, 2::3])
+        group, geom, ray = self._geomgroup, self._ray_geom, mujoco.mj_ray
+        return [float(ray(m, d, pnts[k], vecs[k], group, 1, -1, geom)) for k in range(len(sites))]
+
     def _sole_gaps_mm(self) -> NDArray[np.float64]:
         """Air gap under each magnet face (front, hind), mm; inf = no steel below. Cached per physics step."""
         if self._gaps_step == self._steps and self._gaps_cache is not None:
             return self._gaps_cache
         s = self.settings
         out = np.full(2, math.inf)
-        for k, site in enumerate(self._sole_site):
-            dist = self._ray_m(int(site))
+        for k, dist in enumerate(self._rays_m(self._sole_site_list)):
             if dist >= 0:
                 out[k] = (dist - (s.plate_height_m - s.magnet_face_height_m)) * 1000.0
         self._gaps_cache, self._gaps_step = out, self._steps
@@ -338,12 +371,13 @@ class SimWorld:
     def ir_true_mm(self) -> NDArray[np.float64]:
         """Noise-free IR0..IR6 in mm (0 = nothing within range)."""
         with self._lock:
-            out = np.zeros(len(self._ir_site))
-            for k, site in enumerate(self._ir_site):
-                dist_mm = self._ray_m(int(site)) * 1000.0
-                if 0.0 <= dist_mm <= self.settings.ir_range_mm:
+            range_mm = self.settings.ir_range_mm
+            out = [0.0] * len(self._ir_site_list)
+            for k, dist_m in enumerate(self._rays_m(self._ir_site_list)):
+                dist_mm = dist_m * 1000.0
+                if 0.0 <= dist_mm <= range_mm:
                     out[k] = dist_mm
-            return out
+            return np.array(out)
 
     def roll_true_rad(self) -> float:
         """IMU roll at the hind module: tilt of the foot's left axis, + = right side down (sim.md 4)."""
@@ -364,14 +398,15 @@ class SimWorld:
             noise = self._noise.normal(0.0, 1.0, ir.shape) * self.draw.ir_noise_mm
             drop = self._noise.random(ir.shape) < s.ir_dropout
             seen = ir > 0
-            ir = np.where(seen & ~drop, np.clip(np.round(ir + noise), 1.0, s.ir_range_mm), 0.0)
+            # minimum/maximum/rint: what np.clip and np.round compute here, without their wrappers.
+            ir = np.where(seen & ~drop, np.minimum(np.maximum(np.rint(ir + noise), 1.0), s.ir_range_mm), 0.0)
             gaps = self._sole_gaps_mm()
             steel = (bool(gaps[0] <= s.inductive_range_mm), bool(gaps[1] <= s.inductive_range_mm))
             roll = self.roll_true_rad() + float(self._noise.normal(0.0, s.imu_noise_rad))
             self._frame_seq = int(self.sim_time_s / s.sensor_period_s)
             self._frame = SensorFrame(
                 seq=self._frame_seq % 65536,
-                ir_mm=tuple(float(x) for x in ir),
+                ir_mm=tuple(ir.tolist()),
                 steel=steel,
                 roll_rad=roll,
                 received_s=received_s,
@@ -462,14 +497,18 @@ class SimWorld:
             n = d.ncon
             if n == 0:
                 return (False, False)
-            geoms = d.contact.geom[:n]
-            g0, g1 = geoms[:, 0], geoms[:, 1]
-            # The foot (0 front, 1 hind, -1 none) of each contact whose other geom is a pipe.
-            foot = np.where(
-                self._is_pipe[g1], self._geom_foot[g0], np.where(self._is_pipe[g0], self._geom_foot[g1], -1)
-            )
-            foot = foot[d.contact.dist[:n] <= CONTACT_DIST_M]
-            return (bool(np.any(foot == 0)), bool(np.any(foot == 1)))
+            contact = d.contact
+            # Plain lists: a handful of contacts per step, where numpy's per-call cost dominates.
+            is_pipe, geom_foot = self._is_pipe_list, self._geom_foot_list
+            touching = [False, False]
+            for (g0, g1), dist in zip(contact.geom[:n].tolist(), contact.dist[:n].tolist(), strict=True):
+                if not dist <= CONTACT_DIST_M:
+                    continue
+                # The foot (0 front, 1 hind, -1 none) of a contact whose other geom is a pipe.
+                foot = geom_foot[g0] if is_pipe[g1] else (geom_foot[g1] if is_pipe[g0] else -1)
+                if foot >= 0:
+                    touching[foot] = True
+            return (touching[0], touching[1])
 
     def feet_attached(self) -> tuple[bool, bool]:
         """Magnet on and the air gap under the sole centre within attach_gap_mm."""
@@ -489,18 +528,18 @@ class SimWorld:
         with self._lock:
             t = self.sim_time_s
             goal_mm = self.scenario.goal_mm
-            s_front, s_hind = self.feet_s_mm()
+            # Called every tick: the feet's arc lengths (a projection on the centreline) only when needed.
             att = self.feet_attached()
-            if all(att) and min(s_front, s_hind) >= goal_mm:
+            if all(att) and min(self.feet_s_mm()) >= goal_mm:
                 return ("reached_goal", f"both feet attached beyond {goal_mm:.0f} mm at {t:.1f} s")
             if t - self._last_contact_s > FALL_NO_CONTACT_S:
                 return (
                     "fell",
                     f"no foot in contact with the pipe for {t - self._last_contact_s:.1f} s "
-                    f"(last at {self._last_contact_s:.1f} s, rear foot at {min(s_front, s_hind):.0f} mm)",
+                    f"(last at {self._last_contact_s:.1f} s, rear foot at {min(self.feet_s_mm()):.0f} mm)",
                 )
             if self.body_below_pipe():
-                return ("fell", f"the body hangs below the pipe at {min(s_front, s_hind):.0f} mm")
+                return ("fell", f"the body hangs below the pipe at {min(self.feet_s_mm()):.0f} mm")
             if t - self._best_s > STUCK_S:
                 return (
                     "stuck",

@@ -14,6 +14,9 @@ Rules:
   a model) and cost of transport COT = E / (m g d) with m = 4.5 kg (the paper's 44.15 N); a failed trial
   says why (fell / peeled off in SISN state N, stuck in state N, misclassified, overload fault).
 - Output: a human summary, or with --json exactly one JSON object on stdout (logs go to stderr).
+- Pictures (issue 7): --view syncs MuJoCo's passive viewer from an observer (throttled in hal.sim.render);
+  --snapshot-ticks renders offscreen PNGs at those loop ticks. Both live in hal.sim.render (avisd never
+  imports mujoco); when the machine cannot render, one line goes to stderr and the run goes on.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -223,6 +227,10 @@ class SimOptions:
     record: str | None = None
     max_sim_s: float | None = None  # safety cap on simulated time per trial (None: the scenario decides)
     bus_thread: bool = False  # virtual time: run the servo bus in the worker thread anyway (as on the robot)
+    view: bool = False  # MuJoCo's viewer on the running simulation (needs a display)
+    snapshot_ticks: tuple[int, ...] = ()  # offscreen PNG snapshots at these loop ticks
+    snapshot_dir: str = "snapshots"
+    snapshot_size: tuple[int, int] = (640, 480)  # width, height in pixels
 
 
 def record_path(base: str, trial: int, trials: int) -> Path:
@@ -254,6 +262,8 @@ async def run_trial(
     all_observers: list[Callable[[TickRecord], None]] = [watch, *observers]
     if recorder is not None:
         all_observers.append(recorder)
+    pictures = Pictures.start(opts, trial, world)
+    all_observers.append(pictures)
     period_s = config.loop.period_s
     bus_deadline_s = max(config.dynamixel.deadline_s, period_s) if opts.realtime else None
     daemon = Daemon(
@@ -290,6 +300,7 @@ async def run_trial(
         await daemon.close()
         if recorder is not None:
             recorder.close()
+        pictures.close()
         if devices is not None and callable(getattr(devices, "stop", None)):
             devices.stop()
     elapsed_s = clock.now() - t0_s
@@ -319,6 +330,7 @@ async def run_trial(
         "transitions": transitions,
         "ticks": watch.ticks,
         "loop": daemon.status()["loop"],
+        **({"snapshots": pictures.written} if opts.snapshot_ticks else {}),
     }
 
 
@@ -340,6 +352,75 @@ def failure_reason(
     if outcome == "fault":
         return f"fault{where}: {reason}"
     return f"{outcome}{where}: {reason}"
+
+
+def warn(message: str) -> None:
+    """One line for the user on stderr (stdout may carry the --json object)."""
+    print(f"avisd sim: {message}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class Pictures:
+    """The observer behind --view and --snapshot-ticks; a no-op when neither is asked for."""
+
+    world: Any
+    opts: SimOptions
+    trial: int
+    pending: set[int] = field(default_factory=set)
+    viewer: Any = None
+    renderer: Any = None
+    written: list[str] = field(default_factory=list)
+
+    @classmethod
+    def start(cls, opts: SimOptions, trial: int, world: Any) -> Pictures:
+        pics = cls(world, opts, trial, pending=set(opts.snapshot_ticks))
+        if opts.view and hasattr(world, "model"):
+            from hal.sim.render import PassiveViewer, RenderUnavailable
+
+            try:
+                pics.viewer = PassiveViewer(world)
+            except RenderUnavailable as exc:
+                warn(str(exc))
+        return pics
+
+    def __call__(self, rec: TickRecord) -> None:
+        if self.viewer is not None:
+            self.viewer.sync()
+        if rec.tick in self.pending:
+            self.pending.discard(rec.tick)
+            self._snapshot(rec)
+
+    def _snapshot(self, rec: TickRecord) -> None:
+        from hal.sim.render import RenderUnavailable, SnapshotRenderer
+
+        try:
+            if self.renderer is None:
+                w, h = self.opts.snapshot_size
+                self.renderer = SnapshotRenderer(self.world, w, h)
+            om = (
+                round(rec.trace["mose.om"])
+                if rec.trace is not None and "mose.om" in rec.trace.names
+                else None
+            )
+            label = f"{self.opts.scenario_name}  tick {rec.tick}  t {rec.t_s:.1f} s  {rec.mode}  OM {om}"
+            trial = f"-trial{self.trial}" if self.opts.trials > 1 else ""
+            name = f"{self.opts.scenario_name}{trial}-tick{rec.tick:06d}.png"
+            path = self.renderer.snapshot(Path(self.opts.snapshot_dir) / name, label=label)
+            self.written.append(str(path))
+        except RenderUnavailable as exc:
+            warn(f"{exc}; no snapshots")
+            self.pending.clear()
+
+    def close(self) -> None:
+        if self.pending:
+            ticks = ", ".join(str(t) for t in sorted(self.pending))
+            warn(f"trial {self.trial} ended before snapshot tick(s) {ticks}")
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None
 
 
 def _recorder(opts: SimOptions, trial: int, world: Any) -> Any:

@@ -1,5 +1,6 @@
 """`avisd sim [SCENARIO] [--trials N] [--seed S] [--json] [--record PATH] [--realtime] [--socket PATH]
-[--devices direct|emulated] [--plot PNG]`: the daemon stack against the simulated world.
+[--devices direct|emulated] [--plot PNG] [--view] [--snapshot-ticks T1,T2,...]`: the daemon stack against
+the simulated world.
 
 Rules: a bad scenario or config is one line on stderr and exit 2; exit 0 only if every trial reached the
 goal, else 1. With --json stdout carries exactly one JSON object (the issue-3 schema) and logs go to
@@ -41,6 +42,24 @@ def register(subparsers: Any) -> None:
         help="direct: sim HAL; emulated: the real drivers over pty device emulators",
     )
     p.add_argument("--plot", metavar="PNG", default=None, help="draw the run's Fig. 10(b) panels to PNG")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="open MuJoCo's viewer on the running simulation (needs a display; --realtime: real speed)",
+    )
+    p.add_argument(
+        "--snapshot-ticks",
+        metavar="T1,T2,...",
+        type=_ticks,
+        default=(),
+        help="offscreen PNG side views at these loop ticks (headless: EGL, see README)",
+    )
+    p.add_argument(
+        "--snapshot-dir", metavar="DIR", default="snapshots", help="where snapshots go (%(default)s)"
+    )
+    p.add_argument(
+        "--snapshot-size", metavar="WxH", type=_size, default=(640, 480), help="snapshot pixels (640x480)"
+    )
     p.add_argument("--config", metavar="PATH", default=None, help="config file ([sim], [controller], ...)")
     p.add_argument("--max-sim-s", type=float, default=None, help="stop each trial after this much sim time")
     p.add_argument(
@@ -50,6 +69,27 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--log-level", default="warning", choices=tuple(logs.LEVELS), help="log level (stderr)")
     p.set_defaults(func=_main)
+
+
+def _ticks(text: str) -> tuple[int, ...]:
+    try:
+        ticks = tuple(sorted({int(t) for t in text.split(",") if t.strip()}))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected tick numbers like 100,900,2000, got {text!r}") from None
+    if not ticks or ticks[0] < 0:
+        raise argparse.ArgumentTypeError(f"expected tick numbers >= 0 like 100,900,2000, got {text!r}")
+    return ticks
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, _, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT like 640x480, got {text!r}") from None
+    if not (16 <= size[0] <= 1920 and 16 <= size[1] <= 1080):
+        raise argparse.ArgumentTypeError(f"expected 16..1920 x 16..1080 pixels, got {text!r}")
+    return size
 
 
 def _scenario_name(arg: str | None) -> str:
@@ -109,6 +149,10 @@ def _main(args: argparse.Namespace) -> int:
         record=record,
         max_sim_s=args.max_sim_s,
         bus_thread=args.bus_thread,
+        view=args.view,
+        snapshot_ticks=args.snapshot_ticks,
+        snapshot_dir=args.snapshot_dir,
+        snapshot_size=args.snapshot_size,
     )
     try:
         result = asyncio.run(simrun.run_trials(cfg, opts, build_hal=builder))
@@ -129,6 +173,9 @@ def _main(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(result) + "\n")
     else:
         print(simrun.format_summary(result))
+        for t in result["trials"]:
+            for path in t.get("snapshots", ()):
+                print(f"snapshot: {path}")
     return 0 if all(t["success"] for t in result["trials"]) else 1
 
 

@@ -40,6 +40,8 @@ Joint conventions (world/crawl frame: x forward along the pipe, z = crown normal
 - Sensors (rays; mm): IR0 forward, IR1 45 deg up, IR2 45 deg down from the obstacle module at the front
   toe; IR3 front-foot toe, IR4 front-foot heel, IR5 hind-foot toe, IR6 hind-foot heel, all pointing into
   the surface from the plate; IND0/IND1 at the sole centres. Rays see only pipe geoms (group 1).
+- Visual only (no effect on physics): robot geoms orange, pads dark, pipe steel grey, a brighter headlight
+  and a 1920x1080 offscreen buffer for hal/sim/render.py's snapshots.
 - Collisions: the robot collides with the pipeline only (no self-collision). Geoms have no contact margin:
   in MuJoCo 4.0.1 a contact within margin is active whatever `gap` says (measured: a pad with margin = gap
   = 2 mm rests 1.5 mm above the pipe), so the magnets pull only through touching pads (sim.md pitfall 2).
@@ -197,12 +199,18 @@ def model_xml(sc: Scenario, s: SimSettings, *, friction_scale: float = 1.0) -> s
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{s.timestep_s}" integrator="implicitfast" cone="{s.cone}" impratio="{s.impratio}"
           noslip_iterations="{s.noslip_iterations}" iterations="{s.solver_iterations}"/>
+  <visual>
+    <!-- visual only (hal/sim/render.py): a brighter headlight, an offscreen buffer for snapshots -->
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.65 0.65 0.65" specular="0.1 0.1 0.1"/>
+    <global offwidth="1920" offheight="1080"/>
+  </visual>
   <default>
     <default class="robot">
-      <geom contype="0" conaffinity="1" group="2" friction="{mu} 0.005 0.0001"/>
+      <geom contype="0" conaffinity="1" group="2" friction="{mu} 0.005 0.0001" rgba="0.95 0.5 0.1 1"/>
     </default>
     <default class="pad">
-      <geom contype="0" conaffinity="1" group="2" condim="3" friction="{mu} 0.005 0.0001"/>
+      <geom contype="0" conaffinity="1" group="2" condim="3" friction="{mu} 0.005 0.0001"
+            rgba="0.15 0.15 0.15 1"/>
     </default>
     <default class="pipe">
       <geom contype="1" conaffinity="0" group="{PIPE_GROUP}" rgba="0.5 0.5 0.55 1"/>

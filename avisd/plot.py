@@ -140,13 +140,14 @@ def _col(a: NDArray[Any], name: str) -> NDArray[np.float64] | None:
 
 
 def default_pose_ticks(a: NDArray[Any], n: int = 6) -> list[int]:
-    """Ticks for the side view: the start, each transition's start and end, the end (at most ~n+2)."""
+    """Ticks for the side view: the start, each transition's start, two inside and end, the end (<= 12)."""
     ticks = np.asarray(a["tick"])
     idx = {0, len(a) - 1}
     om = _col(a, "mose.om")
     if om is not None:
-        for s, e, _ in om_segments(om):
-            idx.update((s, min(e, len(a) - 1)))
+        for s, e, _ in om_segments(om):  # start, two poses inside (the climb itself), end
+            e = min(e, len(a) - 1)
+            idx.update((s, s + (e - s) // 3, s + 2 * (e - s) // 3, e))
     if len(idx) < n:
         idx.update(np.linspace(0, len(a) - 1, n).astype(int).tolist())
     chosen = sorted(idx)
@@ -188,8 +189,15 @@ def plot_run(
 
     heights = [0.3, 1.2] + [1.0] * 4 + [0.7] * 6 + [0.8]
     n_rows = len(heights)
-    fig = _figure(13.0, 14.0 + (4.5 if has_side else 0.0))
-    outer = fig.add_gridspec(2 if has_side else 1, 1, height_ratios=[sum(heights), 6.0] if has_side else None)
+    from matplotlib.ticker import MaxNLocator
+
+    pose_ticks = (list(ticks) if ticks else default_pose_ticks(a)) if has_side else []
+    # The side view is drawn to scale: give it the height its zoomed extent needs at the figure's width.
+    side_in = _side_height_in(a, pts, pose_ticks, width_in=12.0) if has_side else 0.0
+    fig = _figure(13.0, 14.0 + side_in)
+    outer = fig.add_gridspec(
+        2 if has_side else 1, 1, height_ratios=[14.0, side_in] if has_side else None, hspace=0.02
+    )
     grid = outer[0].subgridspec(n_rows, 1, height_ratios=heights, hspace=0.08)
     axes: list[Axes] = []
     for r in range(n_rows):
@@ -222,27 +230,30 @@ def plot_run(
         _missing(ax, "no mose.om column (controller trace absent)")
     ax.set_ylabel("OM")
 
-    # SISN0..3
+    # SISN0..3: state neurons in the SISN's colour while its OM is on, light grey while it idles (an idle
+    # SISN rests in its last state neuron, which would otherwise draw a black bar along the whole run)
     for k in range(4):
         ax = axes[2 + k]
         cols = sisn[k]
         if cols:
             img = np.stack([np.nan_to_num(np.asarray(a[c], dtype=np.float64)) for c in cols])
+            active = (
+                np.round(np.nan_to_num(om, nan=1.0)) == k + 2 if om is not None else np.ones(len(x), bool)
+            )
             ax.imshow(
-                img,
+                _sisn_rgba(img, active, OM_COLOURS[k + 2]),
                 aspect="auto",
                 interpolation="nearest",
                 origin="lower",
                 extent=(x[0], x[-1] + 1, -0.5, len(cols) - 0.5),
-                cmap="Greys",
-                vmin=0.0,
-                vmax=max(1.0, float(np.nanmax(img)) if img.size else 1.0),
             )
-            ax.set_yticks([0, len(cols) - 1])
+            rows = _tick_rows(len(cols))
+            ax.set_yticks(rows, [_state_label(cols[r]) for r in rows])
+            ax.tick_params(axis="y", labelsize=6)
         else:
             _missing(ax, f"no sisn{k}.* columns")
             ax.set_yticks([])
-        ax.set_ylabel(f"SISN$^{k}$", color=OM_COLOURS[k + 2])
+        ax.set_ylabel(f"SISN{k}", color=OM_COLOURS[k + 2], rotation=0, labelpad=18)
 
     # M0..M5
     for i, j in enumerate(JOINT_NAMES):
@@ -256,8 +267,9 @@ def plot_run(
             ax.plot(x, mn, color="#d62728", lw=1.0)
         elif goal is not None:
             ax.plot(x, goal, color="#d62728", lw=1.0)
-        ax.set_ylabel(f"m{i}", rotation=0, labelpad=12)
+        ax.set_ylabel(f"{j}\n(rad)", rotation=0, labelpad=16, fontsize=8, va="center")
         ax.tick_params(axis="y", labelsize=7)
+        ax.yaxis.set_major_locator(MaxNLocator(3))
 
     # Gait diagram
     ax = axes[12]
@@ -300,13 +312,66 @@ def plot_run(
 
     if has_side:
         sc = _scenario(scenario if scenario is not None else meta.get("scenario"))
-        pose_ticks = list(ticks) if ticks else default_pose_ticks(a)
         side = fig.add_subplot(outer[1])
         draw_side_view(side, a, pts, pose_ticks, sc)
         for ax in axes:
             for pt in pose_ticks:
                 ax.axvline(float(pt), color="0.3", lw=0.5, ls=":")
     return _save(fig, out_png, dpi)
+
+
+def _sisn_rgba(img: NDArray[np.float64], active: NDArray[np.bool_], colour: str) -> NDArray[np.float64]:
+    """RGBA for a SISN raster: opacity = activity / max; its colour where `active` (per tick), grey else."""
+    from matplotlib.colors import to_rgb
+
+    v = np.clip(img / max(1e-9, float(img.max()) if img.size else 1.0), 0.0, 1.0)
+    rgba = np.zeros((*img.shape, 4))
+    rgba[..., :3] = np.where(active[None, :, None], np.array(to_rgb(colour)), np.array([0.55, 0.55, 0.55]))
+    rgba[..., 3] = np.where(active[None, :], v, 0.35 * v)
+    return rgba
+
+
+def _tick_rows(n: int) -> list[int]:
+    """Rows to label on a SISN raster: about four, always the first and the last."""
+    step = max(1, round((n - 1) / 3)) if n > 1 else 1
+    rows = list(range(0, n, step))
+    if rows[-1] != n - 1:
+        rows.append(n - 1)
+    return rows
+
+
+def _state_label(column: str) -> str:
+    """`sisn3.n12` or `sisn3.s12` -> `s12`: the name `avisd sim` uses for the state (sisnK.sN)."""
+    return "s" + re.split(r"\.[sn]", column, maxsplit=1)[-1] if re.search(r"\.[sn]\d+$", column) else column
+
+
+SIDE_PAD_M = 0.25  # margin around the robot's poses in the side view
+
+
+def _pose_extent(
+    a: NDArray[Any], pts: Sequence[str], pose_ticks: Sequence[int]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(lo, hi) x-z corners of the robot's points over the chosen ticks (inf/-inf if none)."""
+    ticks = np.asarray(a["tick"])
+    idx = [int(i) for i in np.searchsorted(ticks, pose_ticks) if i < len(a)]
+    lo, hi = np.array([np.inf, np.inf]), np.array([-np.inf, -np.inf])
+    for i in idx:
+        xs = np.array([a[f"world.{p}.x_m"][i] for p in pts], dtype=np.float64)
+        zs = np.array([a[f"world.{p}.z_m"][i] for p in pts], dtype=np.float64)
+        if np.isfinite(xs).any() and np.isfinite(zs).any():
+            lo = np.fmin(lo, [np.nanmin(xs), np.nanmin(zs)])
+            hi = np.fmax(hi, [np.nanmax(xs), np.nanmax(zs)])
+    return lo, hi
+
+
+def _side_height_in(
+    a: NDArray[Any], pts: Sequence[str], pose_ticks: Sequence[int], *, width_in: float
+) -> float:
+    lo, hi = _pose_extent(a, pts, pose_ticks)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        return 4.5
+    span = hi - lo + 2 * SIDE_PAD_M
+    return float(np.clip(width_in * span[1] / span[0] + 0.8, 2.5, 10.0))  # + title and x labels
 
 
 def _missing(ax: Axes, text: str) -> None:
@@ -397,7 +462,7 @@ def draw_side_view(ax: Axes, a: NDArray[Any], pts: Sequence[str], pose_ticks: Se
             textcoords="offset points",
         )
     if np.isfinite(lo).all():  # zoom on the robot, with the pipe around it
-        pad = 0.25
+        pad = SIDE_PAD_M
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal", adjustable="box")

@@ -394,6 +394,11 @@ class Centreline:
     def _length2_m2(self) -> NDArray[np.float64]:
         return self.length_m**2  # (n,)
 
+    @cached_property
+    def _normal_m(self) -> NDArray[np.float64]:
+        t = self._ab_m / self.length_m[:, None]  # unit tangents, (n, 3)
+        return np.column_stack((-t[:, 2], np.zeros(len(t)), t[:, 0]))  # as frame_at's crown normal
+
     def project_s(self, points_m: NDArray[np.float64]) -> NDArray[np.float64]:
         """Arc length of the nearest centreline point for each of (k, 3) points."""
         ab = self._ab_m
@@ -411,6 +416,5 @@ class Centreline:
         nearest = self.a_m + ab * u[:, None]
         dist2 = np.add.reduce((p_m - nearest) ** 2, axis=1)
         i = int(dist2.argmin())
-        t = ab[i] / self.length_m[i]
-        normal = np.array([-t[2], 0.0, t[0]])
-        return float(self.s0_m[i] + u[i] * self.length_m[i]), float(np.dot(p_m - nearest[i], normal))
+        offset_m = float(np.dot(p_m - nearest[i], self._normal_m[i]))
+        return float(self.s0_m[i] + u[i] * self.length_m[i]), offset_m

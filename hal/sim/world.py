@@ -212,31 +212,53 @@ class SimWorld:
                 self._chunk(self._chunk_steps)
 
     def _chunk(self, n: int) -> None:
-        # Runs once per tick: ufuncs on (6,) arrays, slices instead of index arrays, no np.clip wrapper
-        # (minimum/maximum give the same values for these nonzero bounds).
+        # Runs once per tick. The servo model works on plain floats, six joints at a time, where numpy's
+        # per-call cost was most of the time; every operation is the one the array form did, in the same
+        # order, so the values are the same to the bit (np.clip/np.where written out as conditionals).
         m, d, s = self.model, self.data, self.settings
         dt = n * m.opt.timestep
-        q = d.qpos[self._q_ix]  # a view: read before the step only
-        on = self.torque_on
-        lim = self.max_speed_rad_s * dt
-        step = np.minimum(np.maximum(self.goal_rad - self.setpoint_rad, -lim), lim)
-        self.setpoint_rad = np.where(on, self.setpoint_rad + step, q)
+        q = d.qpos[self._q_ix].tolist()
+        on = self.torque_on.tolist()
+        goal, sp = self.goal_rad.tolist(), self.setpoint_rad.tolist()
+        for k, v_max in enumerate(self.max_speed_rad_s.tolist()):
+            if on[k]:
+                lim = v_max * dt
+                x = goal[k] - sp[k]
+                x = x if x >= -lim else -lim
+                sp[k] += x if x <= lim else lim
+            else:
+                sp[k] = q[k]
+        integral = self.integral_rad.tolist()
         if s.integral_time_s > 0:
-            limit = self._stall_over_kp
-            integral = self.integral_rad + (self.setpoint_rad - q) * dt / s.integral_time_s
-            self.integral_rad = np.where(on, np.minimum(np.maximum(integral, -limit), limit), 0.0)
-        d.ctrl[self._a_ix] = self.setpoint_rad + self.integral_rad
+            for k, limit in enumerate(self._stall_over_kp.tolist()):
+                if on[k]:
+                    x = integral[k] + (sp[k] - q[k]) * dt / s.integral_time_s
+                    x = x if x >= -limit else -limit
+                    integral[k] = x if x <= limit else limit
+                else:
+                    integral[k] = 0.0
+            self.integral_rad = np.array(integral)
+        self.setpoint_rad = np.array(sp)
+        d.ctrl[self._a_ix] = [sp[k] + integral[k] for k in range(6)]
         self._update_magnets()
         mujoco.mj_step(m, d, nstep=n)
         self._steps += n
-        abs_force = np.abs(d.actuator_force[self._a_ix])
-        self.peak_torque_nm = np.maximum(self.peak_torque_nm, abs_force)
-        at_stall = on & (abs_force >= self._overload_nm)
-        self._stall_time_s = np.where(at_stall, self._stall_time_s + dt, 0.0)
-        tripped = at_stall & (self._stall_time_s > s.overload_s)
-        if np.count_nonzero(tripped):
-            for j in np.flatnonzero(tripped):
-                self._torque_off(int(j))
+        force = d.actuator_force[self._a_ix].tolist()
+        peak, stall_s = self.peak_torque_nm.tolist(), self._stall_time_s.tolist()
+        tripped: list[int] = []
+        for k, overload_nm in enumerate(self._overload_nm.tolist()):
+            f = abs(force[k])
+            if not f <= peak[k]:  # np.maximum(peak, |force|)
+                peak[k] = f
+            if on[k] and f >= overload_nm:  # at stall
+                stall_s[k] += dt
+                if stall_s[k] > s.overload_s:
+                    tripped.append(k)
+            else:
+                stall_s[k] = 0.0
+        self.peak_torque_nm, self._stall_time_s = np.array(peak), np.array(stall_s)
+        for j in tripped:
+            self._torque_off(j)
         t = float(d.time)
         if any(self.feet_in_contact()):
             self._last_contact_s = t
@@ -279,7 +301,7 @@ class SimWorld:
     def set_goals(self, goal_rad: NDArray[np.float64]) -> None:
         """Goal Position of every servo, clamped to the position limits (the servo's EEPROM limits)."""
         goal = np.asarray(goal_rad, dtype=np.float64)
-        if goal.shape != (6,) or not np.all(np.isfinite(goal)):
+        if goal.shape != (6,) or not all(map(math.isfinite, goal.tolist())):
             raise ValueError(f"goal_rad: need 6 finite angles, got {goal!r}")
         with self._lock:
             self.goal_rad = np.clip(goal, self.joint_min_rad, self.joint_max_rad)
@@ -371,19 +393,22 @@ class SimWorld:
     def ir_true_mm(self) -> NDArray[np.float64]:
         """Noise-free IR0..IR6 in mm (0 = nothing within range)."""
         with self._lock:
-            range_mm = self.settings.ir_range_mm
-            out = [0.0] * len(self._ir_site_list)
-            for k, dist_m in enumerate(self._rays_m(self._ir_site_list)):
-                dist_mm = dist_m * 1000.0
-                if 0.0 <= dist_mm <= range_mm:
-                    out[k] = dist_mm
-            return np.array(out)
+            return np.array(self._ir_true_list())
+
+    def _ir_true_list(self) -> list[float]:
+        range_mm = self.settings.ir_range_mm
+        out = [0.0] * len(self._ir_site_list)
+        for k, dist_m in enumerate(self._rays_m(self._ir_site_list)):
+            dist_mm = dist_m * 1000.0
+            if 0.0 <= dist_mm <= range_mm:
+                out[k] = dist_mm
+        return out
 
     def roll_true_rad(self) -> float:
         """IMU roll at the hind module: tilt of the foot's left axis, + = right side down (sim.md 4)."""
         with self._lock:
-            r = self.data.xmat[self._imu_body].reshape(3, 3)
-            return float(math.asin(max(-1.0, min(1.0, r[2, 1]))))
+            r21 = float(self.data.xmat[self._imu_body, 7])  # row 2, column 1 of the row-major 3x3
+            return math.asin(max(-1.0, min(1.0, r21)))
 
     def sensor_frame(self, received_s: float) -> SensorFrame:
         """A sensor-board frame from the current physics state (cached per physics step)."""
@@ -394,19 +419,25 @@ class SimWorld:
                     seq=f.seq, ir_mm=f.ir_mm, steel=f.steel, roll_rad=f.roll_rad, received_s=received_s
                 )
             s = self.settings
-            ir = self.ir_true_mm()
-            noise = self._noise.normal(0.0, 1.0, ir.shape) * self.draw.ir_noise_mm
-            drop = self._noise.random(ir.shape) < s.ir_dropout
-            seen = ir > 0
-            # minimum/maximum/rint: what np.clip and np.round compute here, without their wrappers.
-            ir = np.where(seen & ~drop, np.minimum(np.maximum(np.rint(ir + noise), 1.0), s.ir_range_mm), 0.0)
+            ir = self._ir_true_list()
+            n_ir = len(ir)
+            # The draws exactly as before (normal, then uniform, one of each per IR); the rest on 7 plain
+            # floats, where numpy's per-call cost dominates. round() is np.rint's round-half-to-even.
+            noise = self._noise.normal(0.0, 1.0, (n_ir,)).tolist()
+            draw = self._noise.random((n_ir,)).tolist()
+            noise_mm, dropout, range_mm = self.draw.ir_noise_mm, s.ir_dropout, s.ir_range_mm
+            ir_mm = [0.0] * n_ir
+            for k in range(n_ir):
+                if ir[k] > 0 and not draw[k] < dropout:  # seen and not dropped out
+                    v = float(round(ir[k] + noise[k] * noise_mm))
+                    ir_mm[k] = 1.0 if v < 1.0 else (range_mm if v > range_mm else v)
             gaps = self._sole_gaps_mm()
             steel = (bool(gaps[0] <= s.inductive_range_mm), bool(gaps[1] <= s.inductive_range_mm))
             roll = self.roll_true_rad() + float(self._noise.normal(0.0, s.imu_noise_rad))
             self._frame_seq = int(self.sim_time_s / s.sensor_period_s)
             self._frame = SensorFrame(
                 seq=self._frame_seq % 65536,
-                ir_mm=tuple(ir.tolist()),
+                ir_mm=tuple(ir_mm),
                 steel=steel,
                 roll_rad=roll,
                 received_s=received_s,

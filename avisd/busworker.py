@@ -33,6 +33,10 @@ T = TypeVar("T")
 _Job = tuple[Callable[..., Any], tuple[Any, ...], "concurrent.futures.Future[Any]"]
 
 
+def _name(fn: Callable[..., Any]) -> str:
+    return getattr(fn, "__name__", None) or repr(fn)
+
+
 def _retrieve(fut: asyncio.Future[Any]) -> None:
     # A timed-out call may still fail later; read its exception so asyncio does not warn about it.
     if not fut.cancelled():
@@ -79,13 +83,13 @@ class BusWorker:
 
     async def call(self, fn: Callable[..., T], *args: Any, deadline_s: float | None) -> T:
         """Run fn(*args) in the worker thread; raise DeadlineExceeded after deadline_s."""
-        name = getattr(fn, "__name__", repr(fn))
+        # fn's name only on the error paths (it used to be built, repr() included, on every call).
         if self._closed:
-            raise DeadlineExceeded(f"bus worker closed, {name} not run")
+            raise DeadlineExceeded(f"bus worker closed, {_name(fn)} not run")
         if self.busy:
             self.busy_refused += 1
             raise DeadlineExceeded(
-                f"bus busy: {self._stuck_name} is still running past its deadline, {name} not run"
+                f"bus busy: {self._stuck_name} is still running past its deadline, {_name(fn)} not run"
             )
         self._stuck = None
         self.calls += 1
@@ -100,8 +104,8 @@ class BusWorker:
         except TimeoutError:
             self.deadline_exceeded += 1
             self._stuck = cf
-            self._stuck_name = name
-            raise DeadlineExceeded(f"{name} did not finish within {deadline_s:.3f} s") from None
+            self._stuck_name = _name(fn)
+            raise DeadlineExceeded(f"{self._stuck_name} did not finish within {deadline_s:.3f} s") from None
 
     def stats(self) -> dict[str, Any]:
         return {

@@ -17,6 +17,7 @@ Rules:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -89,7 +90,10 @@ def guard(
             ("refuse.shape",),
             f"controller: joint goal of shape {goal.shape}, expected {limits.min_rad.shape}",
         )
-    bad = [JOINT_NAMES[i] for i in range(len(goal)) if not np.isfinite(goal[i])]
+    # Six joints: the element tests run on plain floats (numpy's per-call cost dominates at this size); the
+    # arithmetic stays in numpy, so the written goal is the same to the bit.
+    goal_l = goal.tolist()
+    bad = [JOINT_NAMES[i] for i, x in enumerate(goal_l) if not math.isfinite(x)]
     if bad:
         return Guarded(
             np.array(present_rad, dtype=np.float64),
@@ -97,15 +101,14 @@ def guard(
             tuple(f"refuse.nonfinite.{n}" for n in bad),
             f"controller: non-finite joint goal for {', '.join(bad)}",
         )
-    interventions: list[str] = []
     clamped = np.clip(goal, limits.min_rad, limits.max_rad)
-    for i in np.flatnonzero(clamped != goal):
-        interventions.append(f"clamp.{JOINT_NAMES[i]}")
+    clamped_l = clamped.tolist()
+    interventions = [f"clamp.{JOINT_NAMES[i]}" for i, x in enumerate(clamped_l) if x != goal_l[i]]
     last = np.asarray(last_goal_rad, dtype=np.float64)
     delta = clamped - last
     step = np.clip(delta, -limits.max_step_rad, limits.max_step_rad)
-    for i in np.flatnonzero(step != delta):
-        interventions.append(f"rate.{JOINT_NAMES[i]}")
+    delta_l = delta.tolist()
+    interventions += [f"rate.{JOINT_NAMES[i]}" for i, x in enumerate(step.tolist()) if x != delta_l[i]]
     out_goal = last + step
     magnets, refused = guard_magnets(
         proposed_magnets, magnet_on, steel, require_steel=limits.require_steel, allow_no_foot=allow_no_foot

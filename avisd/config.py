@@ -326,8 +326,9 @@ class _Loader:
 
 
 def _key_part(name: str) -> str:
-    # A key holding a line break is quoted TOML-style, so every error stays one line.
-    if "\n" in name or "\r" in name:
+    # A key holding a line break is quoted TOML-style, so every error stays one line; the empty key too,
+    # so the error names it (`""`) instead of rendering it as nothing.
+    if not name or "\n" in name or "\r" in name:
         return json.dumps(name)
     return name
 

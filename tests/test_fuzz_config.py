@@ -82,11 +82,6 @@ values = st.recursive(
 documents = st.dictionaries(st.one_of(st.sampled_from(sorted(REFERENCE)), names), values, max_size=8)
 
 
-def _odd_key(doc: dict[str, Any] | None) -> bool:
-    """A key the loader does not name yet: the empty key (a known gap, see the xfail test below)."""
-    return doc is not None and any(p[-1] == "" for p in _paths(doc))
-
-
 def check_outcome(text: str, doc: dict[str, Any] | None) -> None:
     """The one property: a Config, or a ConfigError that is one line and names a key in `doc`."""
     try:
@@ -94,8 +89,6 @@ def check_outcome(text: str, doc: dict[str, Any] | None) -> None:
     except ConfigError as exc:
         message = str(exc)
         assert message.startswith("fuzz.toml: ")
-        if _odd_key(doc):
-            return  # see the xfail test below: an empty key is not named yet
         assert "\n" not in message and "\r" not in message, message
         if exc.key == "":
             assert doc is None or exc.message.startswith("TOML syntax error"), message
@@ -196,11 +189,11 @@ def test_truncated_or_spliced_reference_text_gives_config_or_config_error(data):
     check_outcome(mutated, doc)
 
 
-@pytest.mark.xfail(reason="avisd.config renders an empty key as nothing: 'fuzz.toml: unknown key; ...'")
 def test_an_empty_key_is_named_in_the_error():
     with pytest.raises(ConfigError) as info:
         configmod.loads('"" = 1\n', "fuzz.toml")
-    assert info.value.key != ""
+    assert info.value.key == '""'
+    assert str(info.value).startswith('fuzz.toml: "": unknown key')
 
 
 def test_a_key_with_a_newline_gives_a_one_line_error():

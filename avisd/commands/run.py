@@ -41,7 +41,9 @@ def _main(args: argparse.Namespace) -> int:
     cfg = config.load(args.config)
     logs.configure(cfg.logging.level, cfg.logging.format)
     try:
-        return asyncio.run(run_daemon(cfg, socket_path=args.socket or cfg.control.socket_path))
+        return asyncio.run(
+            run_daemon(cfg, socket_path=args.socket or cfg.control.socket_path, freeze_gc=True)
+        )
     except (HalFactoryError, ControlSocketError, HalError) as exc:
         # Raised before the robot is held (socket, HAL factory, magnets not claimable): nothing to release.
         print(f"avisd: cannot start: {exc}", file=sys.stderr)
@@ -56,15 +58,25 @@ async def run_daemon(
     clock: LoopClock | None = None,
     notifier: Notifier | None = None,
     observers: Sequence[Callable[[TickRecord], None]] = (),
+    freeze_gc: bool = False,
 ) -> int:
-    """The service's life: open, tick until SIGTERM/SIGINT, close. hal/clock/notifier are for tests."""
+    """The service's life: open, tick until SIGTERM/SIGINT, close. hal/clock/notifier are for tests;
+    the service passes freeze_gc=True (see Daemon)."""
     clock = WallClock() if clock is None else clock
     hal = build_hal(cfg, clock.now) if hal is None else hal
     all_observers = list(observers)
     recorder = _recorder(cfg)
     if recorder is not None:
         all_observers.append(recorder)
-    daemon = Daemon(cfg, hal, clock, observers=all_observers, socket_path=socket_path, notifier=notifier)
+    daemon = Daemon(
+        cfg,
+        hal,
+        clock,
+        observers=all_observers,
+        socket_path=socket_path,
+        notifier=notifier,
+        freeze_gc=freeze_gc,
+    )
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, daemon.shutdown)

@@ -98,3 +98,19 @@ def test_sim_view_without_display_says_so_and_runs_on(
     captured = capsys.readouterr()
     assert captured.err.count("--view needs a display") == 1
     assert json.loads(captured.out)["trials"][0]["ticks"] >= 10
+
+
+def test_viewer_opens_syncs_and_closes_on_a_display() -> None:
+    if not render.has_display():
+        pytest.skip("no display (DISPLAY/WAYLAND_DISPLAY unset); e.g. run under xvfb-run to test --view")
+    from hal.sim import make_world
+
+    world = make_world("straight")
+    viewer = render.PassiveViewer(world, min_interval_s=0.0)
+    try:
+        assert viewer.is_running()
+        world.step_ticks(3)
+        viewer.sync()
+    finally:
+        viewer.close()
+    assert not viewer.is_running()

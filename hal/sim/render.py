@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import struct
+import threading
 import time
 import zlib
 from collections.abc import Mapping
@@ -228,7 +229,10 @@ class PassiveViewer:
         try:
             import mujoco.viewer
 
+            before = set(threading.enumerate())
             self._handle: Any = mujoco.viewer.launch_passive(world.model, world.data)
+            # The viewer's render thread: joined at close(), or GLFW's atexit terminate races it (segfault).
+            self._threads = [t for t in threading.enumerate() if t not in before]
         except Exception as exc:  # no GLFW, no GL on the display, macOS without mjpython
             detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise RenderUnavailable(f"cannot open the MuJoCo viewer ({detail}); running without it") from None
@@ -259,5 +263,8 @@ class PassiveViewer:
     def is_running(self) -> bool:
         return bool(self._handle.is_running())
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Close the window and wait (bounded) for the viewer's thread to finish drawing."""
         self._handle.close()
+        for t in self._threads:
+            t.join(timeout=timeout_s)

@@ -14,7 +14,8 @@ How each figure is measured (the README table quotes these):
 - loop_lateness_ms / overruns: the same emulated daemon on the WallClock for D s (60 s) with a CPU-hog
   child spinning on the other core (sched_setaffinity: hog on the last CPU, this process on the first,
   for the duration; the hog has its own deadline and is killed at the end); the worst tick is named
-  (tick, mode) and the garbage collector's pauses are recorded beside it. Lateness is tick start minus
+  (tick, mode) and the garbage collector's pauses are recorded beside it. The daemon runs as `avisd run`
+  runs it (freeze_gc: the start-up heap frozen out of the collector). Lateness is tick start minus
   its absolute deadline. Beside it, `naive`: a research-script loop doing the same work per tick (sync
   read, sensor frame, controller.step, interlock guard, goal write, all on the loop thread) and then
   `time.sleep(1/30)`; its lateness is measured against the same 30 Hz grid, so it shows the drift.
@@ -302,7 +303,10 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
         if rec.lateness_s > worst["lateness_s"]:
             worst.update(lateness_s=rec.lateness_s, tick=rec.tick, mode=rec.mode)
 
-    daemon = Daemon(cfg, hal, clock, observers=[observe], autostart=True, notifier=Notifier(environ={}))
+    # As `avisd run` runs it: the start-up heap frozen out of the garbage collector (Daemon freeze_gc).
+    daemon = Daemon(
+        cfg, hal, clock, observers=[observe], autostart=True, notifier=Notifier(environ={}), freeze_gc=True
+    )
     try:
         await daemon.open()
         await daemon.run(max_ticks=n_ticks)

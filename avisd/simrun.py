@@ -381,7 +381,19 @@ class Pictures:
                 pics.viewer = PassiveViewer(world)
             except RenderUnavailable as exc:
                 warn(str(exc))
+        if pics.pending:
+            pics._open_renderer()  # before the first tick: making the GL context takes ~0.3 s
         return pics
+
+    def _open_renderer(self) -> None:
+        from hal.sim.render import RenderUnavailable, SnapshotRenderer
+
+        try:
+            w, h = self.opts.snapshot_size
+            self.renderer = SnapshotRenderer(self.world, w, h)
+        except RenderUnavailable as exc:
+            warn(f"{exc}; no snapshots")
+            self.pending.clear()
 
     def __call__(self, rec: TickRecord) -> None:
         if self.viewer is not None:
@@ -391,12 +403,11 @@ class Pictures:
             self._snapshot(rec)
 
     def _snapshot(self, rec: TickRecord) -> None:
-        from hal.sim.render import RenderUnavailable, SnapshotRenderer
+        from hal.sim.render import RenderUnavailable
 
+        if self.renderer is None:
+            return
         try:
-            if self.renderer is None:
-                w, h = self.opts.snapshot_size
-                self.renderer = SnapshotRenderer(self.world, w, h)
             om = (
                 round(rec.trace["mose.om"])
                 if rec.trace is not None and "mose.om" in rec.trace.names

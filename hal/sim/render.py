@@ -21,6 +21,7 @@ import os
 import struct
 import threading
 import time
+import warnings
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -64,9 +65,7 @@ def _gl_context(backend: str, width: int, height: int) -> Any:
         if backend == "egl":
             if os.environ.get("PYOPENGL_PLATFORM", "egl").lower() != "egl":
                 platform = os.environ["PYOPENGL_PLATFORM"]
-                raise RenderUnavailable(
-                    f"offscreen rendering needs PYOPENGL_PLATFORM=egl (it is {platform!r})"
-                )
+                raise RenderUnavailable(f"MUJOCO_GL=egl needs PYOPENGL_PLATFORM=egl (it is {platform!r})")
             from mujoco.egl import GLContext
         elif backend == "osmesa":
             from mujoco.osmesa import GLContext
@@ -111,16 +110,19 @@ class SnapshotRenderer:
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}"
             )
         self.backend = backend or gl_backend()
-        self._gl = _gl_context(self.backend, width, height)
-        try:
-            self._gl.make_current()
-            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
-            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
-        except Exception as exc:  # a context that cannot be made current: same one-line report
-            self._gl.free()
-            raise RenderUnavailable(
-                f"cannot render offscreen with MUJOCO_GL={self.backend} ({exc})"
-            ) from None
+        with warnings.catch_warnings():  # GLFW warns on stderr before failing: keep it to our one line
+            warnings.simplefilter("ignore")
+            self._gl = _gl_context(self.backend, width, height)
+            try:
+                self._gl.make_current()
+                self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+                mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+            except Exception as exc:  # a context that cannot be made current: same one-line report
+                self._gl.free()
+                detail = str(exc).split(",")[0]
+                raise RenderUnavailable(
+                    f"cannot render offscreen with MUJOCO_GL={self.backend} ({detail})"
+                ) from None
         self._scene = mujoco.MjvScene(model, maxgeom=2000)
         self._option = mujoco.MjvOption()
         self._cam = mujoco.MjvCamera()

@@ -3,7 +3,8 @@
 Rules:
 - `step(params, state, obs)` returns a new State, the Command and the Trace; it never writes into its
   arguments (State holds fresh arrays every tick) and uses no clock, randomness, logging or I/O.
-- Update order inside a tick: MoSe (OM[t] from the filtered IR and the SISN reset states at t-1), LoCo
+- Update order inside a tick: MoSe (OM[t] from the filtered IR and the SISN reset states at t-1; an
+  armed OM 5 waits while LoCo backs off, see controller/settings.py), LoCo
   (SPN, CPG, VRN, IK, AN), IPN, SISN (enabled by OM[t]), AUN (AU0 reads the SISN states at t, the other
   layers their predecessor at t-1, eq. 1), MN selection (LoCo when OM = 1, else the AU4 gates).
 - Magnets: the MN layer never commands both feet off, and releases a foot only while the other foot's
@@ -37,6 +38,7 @@ class State:
     om: int
     cand: int  # MoSe candidate OM (0 = none) and how many ticks it has held
     count: int
+    armed: int  # MoSe: an OM whose rule held but that starts only after LoCo backed off (0 = none)
     refractory: int
     speed: float  # SPN neurons
     roll: float
@@ -74,6 +76,7 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
         om=1,
         cand=0,
         count=0,
+        armed=0,
         refractory=0,
         speed=0.0,
         roll=0.0,
@@ -121,8 +124,16 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         l0, l1, l2 = raw[0], raw[1], raw[2]
         lp3, lp4 = raw[3], raw[4]
     om = state.om
-    cand, count, refractory = state.cand, state.count, state.refractory
-    if om == 1:
+    cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
+    both_hold = front_holds and hind_holds
+    if om == 1 and armed:
+        # OM 5 armed (its rule held nearer than SISN3 can start): LoCo backs off (SP < 0, below) and OM 5
+        # starts in the first double support once IR0 has read at least mose_backoff_mm for the persistence
+        # time (an IR dropout, raw 0 = nothing, lifts the filtered IR0 above it for a few ticks).
+        count = count + 1 if l0 >= s.mose_backoff_mm else 0
+        if count >= s.mose_persist_ticks and both_hold:
+            om, armed, count = armed, 0, 0
+    elif om == 1:
         refractory = refractory - 1 if refractory > 0 else 0
         new_cand = 0
         for r, rule in enumerate(params.mose_rules):
@@ -133,8 +144,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         count = (count + 1 if new_cand == cand else 1) if new_cand else 0
         cand = new_cand
         # A transition starts only in double support (both feet hold on steel), never mid-swing.
-        if cand and count >= s.mose_persist_ticks and refractory == 0 and front_holds and hind_holds:
-            om, cand, count = cand, 0, 0
+        if cand and count >= s.mose_persist_ticks and refractory == 0 and both_hold:
+            if cand == 5 and l0 < s.mose_backoff_mm:
+                armed, cand, count = cand, 0, 0
+            else:
+                om, cand, count = cand, 0, 0
     else:
         r0, r1 = sp.release_idx[sp.om.index(om)]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
@@ -144,7 +158,12 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     start_rad = state.mn if leaving else state.start_rad
 
     # ---------------------------------------------------------------- LoCo
-    speed = state.speed + s.spn_speed_gain * ((s.sp_crawl if om == 1 else 0.0) - state.speed)
+    # SPN speed target: sp_crawl, or sp_near while MoSe sees something ahead (shorter steps, so a stance
+    # falls inside every MoSe window), 0 while a SISN works.
+    sp_target = (s.sp_near if l0 < s.mose_near_mm else s.sp_crawl) if om == 1 else 0.0
+    if armed:
+        sp_target = -s.sp_near
+    speed = state.speed + s.spn_speed_gain * (sp_target - state.speed)
     roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
     # Back to LoCo: the CPG restarts where start-up starts it (o = (amp, 0), the double-support window), so
     # the first LoCo ticks after a transition keep both feet on while the posture blends from the last
@@ -162,7 +181,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         td = td * s.touchdown_decay
     x1, x2 = o1 / lp.cpg_amp, o2 / lp.cpg_amp
     v = vrn(x1, speed)
-    dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, speed / s.sp_crawl if s.sp_crawl > 0 else 0.0) - td
+    # Full lift from the slower of the two speed commands on (a start-up ramp lifts gradually; slow steps
+    # near an obstacle still clear the pipe).
+    sp_lift = min(s.sp_crawl, s.sp_near) if s.sp_near > 0.0 else s.sp_crawl
+    dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, abs(speed) / sp_lift if sp_lift > 0 else 0.0) - td
     m1, m2, m4 = ik(lp.d0_m + s.stride_gain_m * v, dz, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
     # AN: one leaky-integrator neuron on the filtered roll. Its output c steers a crab step: the yaw joints
     # M0/M5 swing the free foot sideways toward the pipe crown within each CPG cycle (phase u, 0 when
@@ -279,6 +301,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         om=om,
         cand=cand,
         count=count,
+        armed=armed,
         refractory=refractory,
         speed=speed,
         roll=roll,

@@ -9,8 +9,13 @@ Rules:
   IR0/IR1/IR2) whose thresholds are data here; a raw 0 ("nothing detected") enters the filter as
   `mose_none_mm` (the sensor's range), so a window [mose_none_mm, mose_none_mm] means "must see
   nothing" and [0, mose_none_mm] means "don't care". Rows are tested in the order OM 2, 3, 4, 5; the
-  first that matches wins. The default windows are placeholders that keep a straight pipe (and the approach
-  to a flange) in OM 1; fit them from recordings (`avisd calibrate`, issue 5) before trusting OM 2..5.
+  first that matches wins (so OM 3's +45 cue beats OM 5 where both could match). A row must hold for
+  mose_persist_ticks and MoSe switches only in double support. Two extra MoSe neurons, both documented at
+  their fields: a slow-down neuron (filtered IR0 < mose_near_mm: LoCo's SP = sp_near, shorter steps, so a
+  stance falls inside every window) and an OM 5 arm latch (OM 5 matched nearer than mose_backoff_mm:
+  LoCo backs off at SP = -sp_near until IR0 has read mose_backoff_mm for the persistence time, then OM 5
+  starts). The defaults are fitted in the MuJoCo world (issue 5); refit them from recordings of the real
+  robot (`avisd calibrate`) before trusting OM 2..5 there.
 - Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
 """
 
@@ -85,21 +90,46 @@ class ControllerSettings:
     # kept it above the window for the 15 persistence ticks on a straight pipe (OM 4 fired there).
     om4_ir2_min_mm: float = _win("OM 4 rule: filtered IR2 lower bound", 70.0)
     om4_ir2_max_mm: float = _win("OM 4 rule: filtered IR2 upper bound", 400.0)
-    # OM 5: SISN3, obstacle/flange (close IR0, nothing above). The IR0 window also sets WHERE the crossing
-    # starts: SISN3 swings the hind foot to 0.32 m beyond the front foot, so the flange face must be at most
-    # ~130 mm ahead of the obstacle module (IR0), else the hind heel lands on the flange (seen at IR0 148 mm),
-    # and at least ~45 mm, so the front foot's tuck before its own swing does not hit the face. A crawl step
-    # is ~50 mm, so [45, 125] always catches a double-support window (sisn3.toml header).
-    om5_ir0_min_mm: float = _win("OM 5 rule: filtered IR0 lower bound", 45.0)
-    om5_ir0_max_mm: float = _win("OM 5 rule: filtered IR0 upper bound", 125.0)
+    # OM 5: SISN3, obstacle/flange (something close ahead, nothing above, the pipe still under the down ray).
+    # A +45 bevel and a flange read the same until IR0 ~55 mm: then a bevel's IR2 drops below the 31.9 mm
+    # pipe reading (the down ray meets the rising pipe; OM 3, tested first, takes it), while a flange's IR2
+    # stays up until IR0 ~21 mm (its face then cuts the down ray). So the OM 5 rule is IR0 21..40 mm with
+    # IR2 30.5..90 mm (40, not 55: a bevel's IR2 is below 30.5 clearly only from IR0 ~45 on). That window is
+    # narrower than a crawl step (58 mm), so LoCo slows down near an obstacle (sp_near, mose_near_mm: 15 mm
+    # steps) and a stance always falls into it. SISN3's crossing needs the flange face 45..130 mm ahead
+    # (sisn3.toml), so a matched OM 5 rule only ARMS OM 5: MoSe then has LoCo crawl backwards (SP =
+    # -sp_near) and switches to OM 5 in the first double support with IR0 >= mose_backoff_mm.
+    om5_ir0_min_mm: float = _win("OM 5 rule: filtered IR0 lower bound", 21.0)
+    om5_ir0_max_mm: float = _win("OM 5 rule: filtered IR0 upper bound", 40.0)
     om5_ir1_min_mm: float = _win("OM 5 rule: filtered IR1 lower bound", 380.0)
     om5_ir1_max_mm: float = _win("OM 5 rule: filtered IR1 upper bound", 400.0)
-    om5_ir2_min_mm: float = _win("OM 5 rule: filtered IR2 lower bound", 0.0)
+    om5_ir2_min_mm: float = _win("OM 5 rule: filtered IR2 lower bound", 30.5)
     om5_ir2_max_mm: float = _win("OM 5 rule: filtered IR2 upper bound", 90.0)
 
     # --- SPN (neural.md 6.2)
     sp_crawl: float = field(
         default=0.15, metadata=_m("speed command SP in OM 1 (paper: 0.15 ~ 1 cm/s)", min=0.0, max=0.3)
+    )
+    # Slow-down neuron (DEV, issue 5): while the filtered IR0 sees a surface nearer than mose_near_mm, MoSe
+    # gives LoCo the speed command sp_near instead of sp_crawl (stride 58 -> 15 mm), so the robot stops
+    # at least once inside every MoSe window (OM 5's is 19 mm wide) before it reaches the obstacle.
+    sp_near: float = field(
+        default=0.04,
+        metadata=_m("SP in OM 1 while an obstacle is near (0.04: 15 mm steps)", min=0.0, max=0.3),
+    )
+    mose_backoff_mm: float = field(
+        default=75.0,
+        metadata=_m(
+            "OM 5 armed: LoCo crawls backwards until the filtered IR0 reaches this, then OM 5 starts"
+            " (0 = start OM 5 where its rule matched)",
+            "mm",
+            min=0.0,
+            max=400.0,
+        ),
+    )
+    mose_near_mm: float = field(
+        default=110.0,
+        metadata=_m("filtered IR0 below which LoCo crawls at sp_near (0 = never)", "mm", min=0.0, max=400.0),
     )
     spn_speed_gain: float = field(
         default=0.05,

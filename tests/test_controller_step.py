@@ -13,6 +13,10 @@ import controller as c
 from controller.params import SISN_NEURONS
 
 P = c.load_params()
+# A flange ahead as MoSe's OM 5 rule sees it (IR0 21..40 mm, nothing above, the pipe under IR2), and
+# params in which OM 5 starts where its rule matched (no back-off), for the tests of the switch itself.
+FLANGE = (30.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0)
+P5 = c.load_params(c.ControllerSettings(mose_backoff_mm=0.0))
 
 
 def obs(ir=(0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0), steel=(1.0, 1.0), roll=0.0, magnets=(True, True)) -> c.Obs:
@@ -125,24 +129,53 @@ def _om_trace(params: c.Params, observations) -> list[float]:
 
 
 def test_mose_does_not_switch_on_a_condition_shorter_than_the_persistence():
-    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=15))
-    near, clear = obs(ir=(100.0, 0, 28, 4, 4, 4, 4)), obs()
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=15, mose_backoff_mm=0.0))
+    near, clear = obs(ir=FLANGE), obs()
     pattern = ([near] * 14 + [clear] * 10) * 5
     assert set(_om_trace(p, pattern)) == {1.0}
 
 
 def test_mose_switches_once_the_condition_persisted_in_double_support():
-    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=3))
-    oms = _om_trace(p, [obs(ir=(100.0, 0, 28, 4, 4, 4, 4))] * 3)  # the CPG starts in a double-support window
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_persist_ticks=3, mose_backoff_mm=0.0))
+    oms = _om_trace(p, [obs(ir=FLANGE)] * 3)  # the CPG starts in a double-support window
     assert oms[-2] == 1.0 and oms[-1] == 5.0
 
 
 def test_mose_waits_for_double_support_before_leaving_crawling():
-    near = obs(ir=(100.0, 0, 28, 4, 4, 4, 4))
-    out = run([obs()] * 40 + [near] * 200)  # tick 40 is mid-swing
+    near = obs(ir=FLANGE)
+    out = run([obs()] * 40 + [near] * 200, params=P5)  # tick 40 is mid-swing
     k = [tr["mose.om"] for _, _, tr in out].index(5.0)
     assert k > 40 + 15
     assert out[k - 1][1].magnet_on == (True, True)
+
+
+def test_a_flange_near_arms_obstacle_mode_and_loco_backs_off_before_it_starts():
+    near, backed = obs(ir=FLANGE), obs(ir=(80.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0))
+    out = run([near] * 400)
+    assert {tr["mose.om"] for _, _, tr in out} == {1.0}  # too close for SISN3: not started here
+    assert out[-1][2]["loco.spn.speed"] < 0.0  # LoCo crawls backwards
+    oms = _om_trace(P, [near] * 400 + [backed] * 400)
+    assert 5.0 in oms[400:]
+
+
+def test_obstacle_mode_starts_only_after_ir0_read_the_back_off_distance_for_the_persistence_time():
+    near = obs(ir=FLANGE)
+    dropout = obs(ir=(0.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0))  # raw 0 = nothing: lifts the filtered IR0 briefly
+    oms = _om_trace(P, [near] * 400 + ([dropout] * 2 + [near] * 40) * 10)
+    assert set(oms) == {1.0}
+
+
+def test_a_plus45_bevel_cue_picks_sisn1_not_the_flange_rule():
+    bevel = obs(ir=(35.0, 0.0, 20.0, 4.0, 4.0, 4.0, 4.0))  # IR2 below the pipe reading: the rising pipe
+    oms = _om_trace(P, [bevel] * 200)
+    assert 3.0 in oms and 5.0 not in oms
+
+
+def test_loco_slows_down_while_something_is_near_ahead():
+    near = obs(ir=(100.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0))  # nearer than mose_near_mm, no rule matches
+    out = run([near] * 300)
+    assert {tr["mose.om"] for _, _, tr in out} == {1.0}
+    assert out[-1][2]["loco.spn.speed"] == pytest.approx(P.settings.sp_near, abs=1e-3)
 
 
 def test_mose_treats_nothing_detected_as_out_of_range_not_as_near():
@@ -151,7 +184,7 @@ def test_mose_treats_nothing_detected_as_out_of_range_not_as_near():
 
 
 def test_mose_enters_obstacle_mode_and_sisn3_runs_to_completion_then_releases():
-    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 150 + [obs()] * 2000)
+    out = run([obs(ir=FLANGE)] * 150 + [obs()] * 2000, params=P5)
     oms = [tr["mose.om"] for _, _, tr in out]
     assert 5.0 in oms
     first5 = oms.index(5.0)
@@ -163,7 +196,7 @@ def test_mose_enters_obstacle_mode_and_sisn3_runs_to_completion_then_releases():
 
 
 def test_each_sisn_keeps_exactly_one_state_active():
-    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 150 + [obs()] * 1500)
+    out = run([obs(ir=FLANGE)] * 150 + [obs()] * 1500, params=P5)
     for s, _, _ in out:
         for off, n in zip(P.sisn.offsets, P.sisn.counts, strict=True):
             assert s.sisn_s[off : off + n].sum() == 1.0
@@ -188,7 +221,7 @@ def test_gate_blocks_traco_while_om_is_1():
 
 
 def test_entering_traco_starts_from_the_last_motor_command():
-    out = run([obs()] * 200 + [obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 100)
+    out = run([obs()] * 200 + [obs(ir=FLANGE)] * 100, params=P5)
     oms = [tr["mose.om"] for _, _, tr in out]
     k = oms.index(5.0)
     before = out[k - 1][1].joint_goal_rad
@@ -203,7 +236,7 @@ def test_an_output_follows_the_sign_of_roll(roll):
 
 
 def test_returning_to_loco_blends_from_the_last_traco_pose():
-    out = run([obs(ir=(100.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0))] * 150 + [obs()] * 2000)
+    out = run([obs(ir=FLANGE)] * 150 + [obs()] * 2000, params=P5)
     oms = [tr["mose.om"] for _, _, tr in out]
     k = oms.index(5.0)
     back = oms.index(1.0, k)

@@ -1,14 +1,11 @@
 """Autonomous concave-corner transitions (issue 5, SISN1 / SISN0) through the daemon stack over MuJoCo.
 
-exp1-plus45 runs with the shipped weights and settings except MoSe's OM 5 (flange) window, which is
-switched off here: the shipped OM 5 window (IR0 45..125 mm) matches a +45 bevel before the bevel can be
-told from a flange (IR2 drops below the pipe reading only from IR0 ~55 mm on), so with it the +45 bevel
-is taken for a flange. That conflict is open (see the stream H2 report); this test covers SISN1.
+exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
+not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 from typing import Any
 
@@ -21,18 +18,12 @@ from tests.conftest import run
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
 
-def _config_without_flange_rule() -> Config:
-    cfg = sim_config(Config())
-    ctl = dataclasses.replace(cfg.controller, om5_ir0_min_mm=0.0, om5_ir0_max_mm=0.0)
-    return dataclasses.replace(cfg, controller=ctl)
-
-
 @pytest.fixture(scope="module")
 def plus45() -> dict[str, Any]:
     from hal.sim import load_scenario
 
     opts = SimOptions(scenario=load_scenario("exp1-plus45"), scenario_name="exp1-plus45", trials=1, seed=0)
-    result = run(run_trials(_config_without_flange_rule(), opts))
+    result = run(run_trials(sim_config(Config()), opts))
     return dict(result["trials"][0])
 
 

@@ -14,7 +14,9 @@ How each figure is measured (the README table quotes these):
 - loop_lateness_ms / overruns: the same emulated daemon on the WallClock for D s (60 s) with a CPU-hog
   child spinning on the other core (sched_setaffinity: hog on the last CPU, this process on the first,
   for the duration; the hog has its own deadline and is killed at the end); the worst tick is named
-  (tick, mode) and the garbage collector's pauses are recorded beside it. The daemon runs as `avisd run`
+  (tick, mode) and the garbage collector's pauses are recorded beside it; `stalls` lists ticks later than
+  5 ms (or overrun) with the loop thread's CPU time since the previous tick against the wall time, which
+  tells a stall in our code from a descheduled process. The daemon runs as `avisd run`
   runs it (freeze_gc: the start-up heap frozen out of the collector). Lateness is tick start minus
   its absolute deadline. Beside it, `naive`: a research-script loop doing the same work per tick (sync
   read, sensor frame, controller.step, interlock guard, goal write, all on the loop thread) and then
@@ -70,6 +72,8 @@ TARGETS: dict[str, str] = {
     "ready_s": "<= 2",
 }
 SPEEDUP_SCENARIO = "exp2-pipeline"
+STALL_S = 0.005  # a tick this late (or an overrun) is listed in loop.stalls with its CPU-vs-wall split
+MAX_STALLS = 20
 TICK_SCENARIO = "straight"
 
 EMULATORS_CHILD = """
@@ -294,8 +298,25 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
     lateness: list[float] = []
     run_lateness: list[float] = []
     worst: dict[str, Any] = {"lateness_s": -1.0}
+    stalls: list[dict[str, Any]] = []
+    last = [time.perf_counter(), time.thread_time()]
 
     def observe(rec: TickRecord) -> None:
+        # A late or overrun tick: wall time vs the loop thread's CPU time since the previous tick ended
+        # (CPU near the wall time: the loop computed; near zero: it was blocked or descheduled).
+        now = [time.perf_counter(), time.thread_time()]
+        if (rec.lateness_s > STALL_S or rec.overrun) and len(stalls) < MAX_STALLS:
+            stalls.append(
+                {
+                    "tick": rec.tick,
+                    "late_ms": round(rec.lateness_s * 1e3, 2),
+                    "overrun": rec.overrun,
+                    "since_last_tick_ms": round((now[0] - last[0]) * 1e3, 2),
+                    "loop_thread_cpu_ms": round((now[1] - last[1]) * 1e3, 2),
+                    "read_ms": round(rec.phases.read_s * 1e3, 2),
+                }
+            )
+        last[:] = now
         lateness.append(rec.lateness_s)
         if rec.obs is not None:
             ticks.append(_tick_total_s(rec))
@@ -322,6 +343,7 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
             "tick": worst.get("tick"),
             "mode": worst.get("mode"),
         },
+        "stalls": stalls,
         "status": status,
     }
 
@@ -513,6 +535,7 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
         "run_ticks": len(daemon["run_lateness"]),
         "run_lateness_ms": pct(daemon["run_lateness"], P50_P99_MAX, 1e3, 3),
         "worst_tick": daemon["worst"],
+        "stalls": daemon["stalls"],
         "gc": gc_info,
         "hog": hog,
         "naive_sleep_loop": naive,

@@ -144,11 +144,13 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         count = (count + 1 if new_cand == cand else 1) if new_cand else 0
         cand = new_cand
         # A transition starts only in double support (both feet hold on steel), never mid-swing.
-        if cand and count >= s.mose_persist_ticks and refractory == 0 and both_hold:
-            if cand == 5 and l0 < s.mose_backoff_mm:
-                armed, cand, count = cand, 0, 0
-            else:
-                om, cand, count = cand, 0, 0
+        held = cand and count >= s.mose_persist_ticks and refractory == 0
+        if held and cand == 5 and l0 < s.mose_backoff_mm:
+            # Arming only changes LoCo's speed command, so it needs no double support (IR dropouts near a
+            # flange broke the persistence exactly in the short double-support windows: seen, seed 2).
+            armed, cand, count = cand, 0, 0
+        elif held and both_hold:
+            om, cand, count = cand, 0, 0
     else:
         r0, r1 = sp.release_idx[sp.om.index(om)]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:

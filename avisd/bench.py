@@ -16,7 +16,8 @@ How each figure is measured (the README table quotes these):
   for the duration; the hog has its own deadline and is killed at the end); the worst tick is named
   (tick, mode) and the garbage collector's pauses are recorded beside it; `stalls` lists ticks later than
   5 ms (or overrun) with the loop thread's CPU time since the previous tick against the wall time, which
-  tells a stall in our code from a descheduled process. The daemon runs as `avisd run`
+  tells a stall in our code from a descheduled process, and `steal_ms` is each CPU's steal time over the
+  run (a virtual machine's vCPU held by the hypervisor: every process stalls). The daemon runs as `avisd run`
   runs it (freeze_gc: the start-up heap frozen out of the collector). Lateness is tick start minus
   its absolute deadline. Beside it, `naive`: a research-script loop doing the same work per tick (sync
   read, sensor frame, controller.step, interlock guard, goal write, all on the loop thread) and then
@@ -512,6 +513,22 @@ async def _naive_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     }
 
 
+def steal_ms() -> dict[str, float]:
+    """Per-CPU steal time so far (ms): time the hypervisor ran something else while this VM's vCPU was
+    runnable (the 8th field of /proc/stat's cpuN lines; 0 on bare metal); empty where unreadable."""
+    out: dict[str, float] = {}
+    tick_ms = 1000.0 / os.sysconf("SC_CLK_TCK")
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            for line in f:
+                parts = line.split()
+                if parts and parts[0].startswith("cpu") and parts[0] != "cpu" and len(parts) > 8:
+                    out[parts[0]] = int(parts[8]) * tick_ms
+    except OSError:
+        pass
+    return out
+
+
 def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     n = max(1, int(duration_s / cfg.loop.period_s))
     # On the robot the servos and the Nano are separate hardware: here the emulators run unpinned at a
@@ -520,7 +537,9 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     with emulators_process(2 * duration_s + 120.0, nice=-10) as (dxl, sb):
         ecfg = emulated_config(cfg, dxl, sb)
         with cpu_hog(duration_s + 30.0) as hog, gc_pauses() as gc_info:
+            steal0 = steal_ms()
             daemon = asyncio.run(_emulated_daemon_run(ecfg, n))
+            steal1 = steal_ms()
         with cpu_hog(duration_s + 30.0):
             naive = asyncio.run(_naive_loop(ecfg, duration_s))
     loop = daemon["status"]["loop"]
@@ -537,6 +556,7 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
         "worst_tick": daemon["worst"],
         "stalls": daemon["stalls"],
         "gc": gc_info,
+        "steal_ms": {cpu: round(steal1[cpu] - t, 1) for cpu, t in steal0.items() if cpu in steal1},
         "hog": hog,
         "naive_sleep_loop": naive,
     }

@@ -13,9 +13,10 @@ Rules:
   mose_persist_ticks and MoSe switches only in double support. Two extra MoSe neurons, both documented at
   their fields: a slow-down neuron (filtered IR0 < mose_near_mm: LoCo's SP = sp_near, shorter steps, so a
   stance falls inside every window) and an OM 5 arm latch (OM 5 matched nearer than mose_backoff_mm:
-  LoCo backs off at SP = -sp_near until IR0 has read mose_backoff_mm for the persistence time, then OM 5
-  starts). The defaults are fitted in the MuJoCo world (issue 5); refit them from recordings of the real
-  robot (`avisd calibrate`) before trusting OM 2..5 there.
+  armed at once, double support or not; LoCo backs off at SP = -sp_near until IR0 has read
+  mose_backoff_mm for the persistence time, then OM 5 starts in double support). The defaults are
+  fitted in the MuJoCo world (issue 5); refit them from recordings of the real robot (`avisd calibrate`)
+  before trusting OM 2..5 there.
 - Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
 """
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import select
 import termios
 import time
 from collections import Counter
@@ -58,6 +59,7 @@ FAST_FALLBACK_AFTER = 3  # Fast Sync Read failures (with plain Sync Read fine) b
 LIMIT_TOLERANCE_TICKS = 2  # EEPROM position limits may differ from the config by rounding only
 REBOOT_TIMEOUT_S = 3.0  # how long a rebooted servo may take to answer ping again (~0.8 s on X-series)
 LATENCY_SYSFS = Path("/sys/bus/usb-serial/devices")
+READ_WAIT_S = 0.0005  # an empty read waits this long for a byte instead of returning at once (readPort)
 
 
 class ExclusivePortHandler(dynamixel_sdk.PortHandler):
@@ -82,6 +84,17 @@ class ExclusivePortHandler(dynamixel_sdk.PortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_timer_ms * 2.0 + 2.0
+
+    def readPort(self, length: int) -> bytes:
+        """As the SDK's, but a read that finds nothing waits in select() up to READ_WAIT_S for a byte.
+        The SDK calls readPort in a loop until the packet is complete or its timeout passes; with the port's
+        timeout=0 that loop spun, holding the CPU and the GIL the event loop thread needs (a 20-80 ms spin
+        per slow reply was seen in the loop benchmark). The wait ends as soon as a byte arrives."""
+        data: bytes = self.ser.read(length)
+        if not data:
+            select.select([self.ser.fileno()], [], [], READ_WAIT_S)
+            data = self.ser.read(length)
+        return data
 
 
 def usb_latency_timer_ms(port: str) -> int | None:

@@ -21,6 +21,16 @@ from hal.ports import Hal, JointState, MagnetState, PortStats, SensorFrame
 HOME_RAD = np.array([0.0, -0.9, 1.54, 0.0, -0.85, 0.0])
 
 
+class ManualClock:
+    """A monotonic clock (hal.ports.Clock) that moves only when a test sets `t_s`."""
+
+    def __init__(self, t_s: float = 0.0) -> None:
+        self.t_s = t_s
+
+    def __call__(self) -> float:
+        return self.t_s
+
+
 def joint_state(
     position_rad: NDArray[np.float64], hardware_error_raw: tuple[int, ...] = (0,) * 6
 ) -> JointState:

@@ -18,19 +18,12 @@ from hal.errors import ConfigMismatch, DeviceMissing, SafetyRefused
 from hal.ports import JOINT_NAMES
 from hal.settings import DEFAULT_JOINTS, DynamixelSettings
 from hal.sim.emulators.dynamixel import DynamixelEmulator, EmulatedServo
-
-
-class ManualClock:
-    def __init__(self) -> None:
-        self.t_s = 100.0
-
-    def __call__(self) -> float:
-        return self.t_s
+from tests.fakes import ManualClock
 
 
 @pytest.fixture
 def clock() -> ManualClock:
-    return ManualClock()
+    return ManualClock(100.0)
 
 
 @pytest.fixture(autouse=True)

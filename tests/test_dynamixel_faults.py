@@ -14,20 +14,13 @@ from hal.dynamixel.driver import DynamixelServoBus
 from hal.errors import CommError, DeviceFault, DeviceMissing
 from hal.settings import DEFAULT_JOINTS, DynamixelSettings
 from hal.sim.emulators.dynamixel import DynamixelEmulator
+from tests.fakes import ManualClock
 from tests.test_dynamixel_driver import slow_port  # ~100 ms SDK timeouts: see there why
-
-
-class ManualClock:
-    def __init__(self) -> None:
-        self.t_s = 100.0
-
-    def __call__(self) -> float:
-        return self.t_s
 
 
 @pytest.fixture
 def clock() -> ManualClock:
-    return ManualClock()
+    return ManualClock(100.0)
 
 
 @pytest.fixture(autouse=True)

@@ -18,6 +18,7 @@ from hal.dynamixel import control_table as ct
 from hal.dynamixel import protocol2 as p2
 from hal.sim.emulators.dynamixel import DynamixelEmulator, EmulatedServo
 from hal.sim.emulators.sensorboard import SensorBoardEmulator
+from tests.fakes import ManualClock
 from tests.test_protocol2 import (
     EMANUAL_PING_1,
     EMANUAL_PING_STATUS,
@@ -29,14 +30,6 @@ from tests.test_protocol2 import (
     EMANUAL_SYNC_WRITE,
     EMANUAL_WRITE_116_512,
 )
-
-
-class ManualClock:
-    def __init__(self) -> None:
-        self.t_s = 10.0
-
-    def __call__(self) -> float:
-        return self.t_s
 
 
 class Frozen:
@@ -67,7 +60,7 @@ class Wire:
 
 @pytest.fixture
 def clock() -> ManualClock:
-    return ManualClock()
+    return ManualClock(10.0)
 
 
 def emanual_servo(dxl_id: int) -> EmulatedServo:

@@ -13,16 +13,9 @@ import pytest
 from hal.sensorboard.driver import SerialSensorBoard
 from hal.settings import SensorBoardSettings
 from hal.sim.emulators.sensorboard import SensorBoardEmulator, SensorSample, StandaloneSource
+from tests.fakes import ManualClock
 
 WAIT_S = 5.0  # a guard against a hung test, not a timing requirement
-
-
-class ManualClock:
-    def __init__(self) -> None:
-        self.t_s = 50.0
-
-    def __call__(self) -> float:
-        return self.t_s
 
 
 async def until(cond: Callable[[], Any], what: str) -> None:
@@ -52,7 +45,7 @@ def test_frames_arrive_with_the_scene_values(link):
 
     async def main() -> None:
         with SensorBoardEmulator(link=str(link), source=StandaloneSource(scene)):
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(lambda: board.stats().counters["frames"] >= 3, "frames")
             frame = board.latest()
@@ -65,7 +58,7 @@ def test_frames_arrive_with_the_scene_values(link):
 
 
 def test_frames_carry_the_injected_clock_time(link):
-    clock = ManualClock()
+    clock = ManualClock(50.0)
 
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)):
@@ -81,7 +74,7 @@ def test_frames_carry_the_injected_clock_time(link):
 def test_garbage_on_the_wire_is_counted_and_frames_keep_coming(link):
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)) as emu:
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(board.latest, "a frame")
             emu.inject_garbage(b"\xa5\x5a\x15 noise \x00\xff" * 4)
@@ -98,7 +91,7 @@ def test_garbage_on_the_wire_is_counted_and_frames_keep_coming(link):
 def test_a_sequence_gap_beyond_the_limit_is_a_gap_fault(link):
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)) as emu:
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(board.latest, "a frame")
             emu.skip_frames(5)  # max_seq_gap is 3
@@ -112,7 +105,7 @@ def test_a_sequence_gap_beyond_the_limit_is_a_gap_fault(link):
 def test_the_fault_names_the_lost_frames_while_the_gap_is_newest(link):
     async def main() -> None:
         with SensorBoardEmulator(link=str(link), rate_hz=4.0) as emu:  # 250 ms between frames
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(board.latest, "a frame")
             n = board.stats().counters["frames"]
@@ -126,7 +119,7 @@ def test_the_fault_names_the_lost_frames_while_the_gap_is_newest(link):
 
 
 def test_an_old_newest_frame_is_reported_stale(link):
-    clock = ManualClock()
+    clock = ManualClock(50.0)
 
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)) as emu:
@@ -146,7 +139,7 @@ def test_an_old_newest_frame_is_reported_stale(link):
 def test_a_healthy_board_reports_no_fault(link):
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)):
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(board.latest, "a frame")
             assert board.fault() is None
@@ -158,7 +151,7 @@ def test_a_healthy_board_reports_no_fault(link):
 def test_unplug_is_reported_and_never_raises(link):
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)) as emu:
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(board.latest, "a frame")
             emu.unplug()
@@ -173,7 +166,7 @@ def test_unplug_is_reported_and_never_raises(link):
 def test_a_replugged_board_is_reopened_with_backoff(link):
     async def main() -> None:
         with SensorBoardEmulator(link=str(link)) as emu:
-            board = SerialSensorBoard(settings(link), ManualClock())
+            board = SerialSensorBoard(settings(link), ManualClock(50.0))
             await board.start()
             await until(board.latest, "a frame")
             emu.unplug()
@@ -190,7 +183,7 @@ def test_a_replugged_board_is_reopened_with_backoff(link):
 
 def test_start_without_a_board_keeps_retrying_and_connects_later(link):
     async def main() -> None:
-        board = SerialSensorBoard(settings(link), ManualClock())
+        board = SerialSensorBoard(settings(link), ManualClock(50.0))
         await board.start()  # no board yet: not an error
         await until(lambda: board.stats().counters.get("open_failures", 0) >= 2, "retries")
         with SensorBoardEmulator(link=str(link)):
@@ -202,7 +195,7 @@ def test_start_without_a_board_keeps_retrying_and_connects_later(link):
 
 def test_stop_cancels_the_reopen_task(link):
     async def main() -> None:
-        board = SerialSensorBoard(settings(link), ManualClock())
+        board = SerialSensorBoard(settings(link), ManualClock(50.0))
         await board.start()
         await board.stop()
         tasks = [t for t in asyncio.all_tasks() if t.get_name() == "sensorboard-reopen"]

@@ -13,29 +13,15 @@ Rules:
 from __future__ import annotations
 
 import contextlib
-import os
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from hal.dynamixel import protocol2 as p2
 from hal.sensorboard import codec
+from tests.fuzzing import fuzz_profile
 
-settings.register_profile(
-    "avisd-fuzz-ci",
-    max_examples=100,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
-settings.register_profile(
-    "avisd-fuzz-long",
-    max_examples=int(os.environ.get("AVISD_FUZZ_EXAMPLES", "5000")),
-    derandomize=False,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
-FUZZ = settings.get_profile("avisd-fuzz-long" if os.environ.get("AVISD_FUZZ") == "long" else "avisd-fuzz-ci")
+FUZZ = fuzz_profile("avisd-fuzz", ci_examples=100, long_examples=5000)
 
 # ------------------------------------------------------------------------------------ sensor board
 

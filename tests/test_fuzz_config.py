@@ -15,34 +15,20 @@ from __future__ import annotations
 
 import copy
 import datetime as dt
-import os
 import tomllib
 from pathlib import Path
 from typing import Any
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from avisd import config as configmod
 from avisd.config import Config, ConfigError
+from tests.fuzzing import fuzz_profile
 
-settings.register_profile(
-    "avisd-fuzz-ci",
-    max_examples=100,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
-settings.register_profile(
-    "avisd-fuzz-long",
-    max_examples=int(os.environ.get("AVISD_FUZZ_EXAMPLES", "5000")),
-    derandomize=False,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
-FUZZ = settings.get_profile("avisd-fuzz-long" if os.environ.get("AVISD_FUZZ") == "long" else "avisd-fuzz-ci")
+FUZZ = fuzz_profile("avisd-fuzz", ci_examples=100, long_examples=5000)
 
 REFERENCE_PATH = Path(__file__).resolve().parent.parent / "config.toml"
 REFERENCE: dict[str, Any] = tomllib.loads(REFERENCE_PATH.read_text(encoding="utf-8"))

@@ -19,13 +19,12 @@ import asyncio
 import contextlib
 import dataclasses
 import json
-import os
 import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 
 from avisd.clock import VirtualClock
@@ -34,23 +33,10 @@ from avisd.daemon import Daemon
 from avisd.sdnotify import Notifier
 from tests.conftest import run
 from tests.fakes import FakeController, make_fake_hal
+from tests.fuzzing import fuzz_profile
 
-settings.register_profile(
-    "avisd-fuzz-control-ci",
-    max_examples=60,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
-settings.register_profile(
-    "avisd-fuzz-control-long",
-    max_examples=int(os.environ.get("AVISD_FUZZ_EXAMPLES", "500")),
-    derandomize=False,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
-FUZZ = settings.get_profile(
-    "avisd-fuzz-control-long" if os.environ.get("AVISD_FUZZ") == "long" else "avisd-fuzz-control-ci"
+FUZZ = fuzz_profile(
+    "avisd-fuzz-control", ci_examples=60, long_examples=500, health_checks=[HealthCheck.data_too_large]
 )
 MAX_LINE = 1024
 SAFETY_S = 10.0  # a hung client fails the example; not a timed assert

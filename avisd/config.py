@@ -44,6 +44,7 @@ from hal.settings import (
     MagnetSettings,
     SensorBoardSettings,
 )
+from hal.settings import setting_meta as _m
 from hal.sim.settings import SimSettings
 
 DEFAULT_CONFIG_PATH = "/etc/avisd/config.toml"
@@ -57,10 +58,6 @@ class ConfigError(ValueError):
         self.key = key
         self.message = message
         super().__init__(f"{path}: {key}: {message}" if key else f"{path}: {message}")
-
-
-def _m(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
-    return {"doc": doc, "unit": unit, **limits}
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,7 @@ from numpy.typing import NDArray
 
 from avisd.records import TickRecord
 from hal.ports import JOINT_NAMES, N_IR
+from hal.settings import setting_meta as _m
 
 ExtraFn = Callable[[], Mapping[str, float]]
 OnFull = Literal["drop", "flush"]
@@ -71,10 +72,6 @@ _ALIGN = 64
 _SHAPE_SLACK = 24  # room for the row count to grow to 21+ digits (numpy's GROWTH_AXIS_MAX_DIGITS)
 # np.load refuses headers longer than this without max_header_size= (numpy >= 1.24).
 NUMPY_MAX_HEADER_CHARS = 10000
-
-
-def _m(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
-    return {"doc": doc, "unit": unit, **limits}
 
 
 @dataclass(frozen=True)

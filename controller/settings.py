@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 
+# Same convention as hal.settings.setting_meta; the controller may not import hal, so it keeps its own.
 def _m(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
     return {"doc": doc, "unit": unit, **limits}
 

@@ -14,8 +14,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
-def _m(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
+def setting_meta(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
+    """A settings field's metadata, in the convention the config loader enforces (see the module header)."""
     return {"doc": doc, "unit": unit, **limits}
+
+
+_m = setting_meta
 
 
 @dataclass(frozen=True)

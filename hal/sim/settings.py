@@ -12,11 +12,8 @@ Rules:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
-
-def _m(doc: str, unit: str = "", **limits: Any) -> dict[str, Any]:
-    return {"doc": doc, "unit": unit, **limits}
+from hal.settings import setting_meta as _m
 
 
 @dataclass(frozen=True)

@@ -189,6 +189,10 @@ class ScheduleResult:
     reported: list[dict[str, Any]] = field(default_factory=list)
     overruns: int = 0
     hold_retries: int = 0  # holds that completed after the latch tick (the bus was busy or failing)
+    # A stale-frame FAULT while the sensor-board emulator's own thread was starved for longer than
+    # max_frame_age_s: the board really was silent (the host, not an injected fault), so the FAULT is right.
+    host_stalls: int = 0
+    board_max_gap_s: float = 0.0
     wall_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
@@ -203,6 +207,7 @@ class ScheduleResult:
             "crashed": self.crashed,
             "overruns": self.overruns,
             "hold_retries": self.hold_retries,
+            "host_stalls": self.host_stalls,
             "violations": [v.as_dict() for v in self.violations],
             "reported": self.reported,
             "wall_s": round(self.wall_s, 2),
@@ -476,6 +481,8 @@ async def run_schedule(
         loop.remove_signal_handler(signal.SIGTERM)
         devices: Any = hal.world
         devices.stop()
+        board = getattr(devices, "sensor_board", None)
+        result.board_max_gap_s = float(getattr(board, "max_send_gap_s", 0.0))
         if gpio is not None:
             gpio.release_pins()
     result.overruns = int(status.get("loop", {}).get("overruns", 0))
@@ -483,11 +490,14 @@ async def run_schedule(
     _check_reports(logs, status, result)
     _check_hold(injector, held_regs, result)
     if schedule.transient_only and result.fault_tick is not None:
-        result.violations.append(
-            Violation(
-                "absorbed", result.fault_tick, f"transient faults latched FAULT: {status.get('reason')}"
+        reason = str(status.get("reason"))
+        starved = result.board_max_gap_s > cfg.sensorboard.max_frame_age_s
+        if starved and "newest frame is" in reason:
+            result.host_stalls += 1  # the emulated board itself went quiet: a true stale-frame FAULT
+        else:
+            result.violations.append(
+                Violation("absorbed", result.fault_tick, f"transient faults latched FAULT: {reason}")
             )
-        )
     if injector.mode_before_abuse == "RUN" and status and status["mode"] not in ("RUN", "FAULT"):
         result.violations.append(
             Violation("abuse", result.ticks, f"mode {status['mode']} after socket abuse")
@@ -612,6 +622,7 @@ class CampaignReport:
             "fault_latch_ticks_max_by_kind": {k: max(v) for k, v in sorted(by_kind.items())},
             "overruns": sum(r.overruns for r in self.results),
             "hold_retries": sum(r.hold_retries for r in self.results),
+            "host_stalls": sum(r.host_stalls for r in self.results),
             "wall_s": round(self.wall_s, 1),
             "what_runs": "real Daemon + real drivers over in-process pty emulators, WallClock 30 Hz, "
             + (
@@ -658,7 +669,8 @@ def format_report(report: CampaignReport) -> str:
         f"({s['wall_s']} s)",
         f"  faults: {', '.join(f'{k} {v}' for k, v in s['faults_by_kind'].items())}",
         f"  FAULT latched {s['fault_latch_ticks']} ticks after the first persistent fault; "
-        f"{s['overruns']} tick overruns in all",
+        f"{s['overruns']} tick overruns in all; "
+        f"{s['host_stalls']} stale-frame FAULTs from a starved emulator",
         f"  ({s['what_runs']})",
     ]
     for r in report.results:

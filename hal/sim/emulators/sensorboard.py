@@ -73,6 +73,9 @@ class SensorBoardEmulator:
         self._corrupt = 0
         self._pending = bytearray()
         self.frames_sent = 0
+        # Longest time the sending thread itself went without a turn (host starvation, not an injected
+        # fault): a campaign uses it to tell a starved emulator from a daemon that mis-handled a fault.
+        self.max_send_gap_s = 0.0
 
     @property
     def path(self) -> str:
@@ -144,11 +147,15 @@ class SensorBoardEmulator:
 
     def _run(self) -> None:
         next_s = self._clock()
+        last_send_s: float | None = None
         while not self._stop.is_set():
             now = self._clock()
             if now < next_s:
                 self._stop.wait(next_s - now)
                 continue
+            if last_send_s is not None:
+                self.max_send_gap_s = max(self.max_send_gap_s, now - last_send_s)
+            last_send_s = now
             next_s += self.period_s
             if next_s < now:  # fell behind (suspended): skip missed slots, do not burst
                 next_s = now + self.period_s

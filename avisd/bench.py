@@ -12,13 +12,16 @@ How each figure is measured (the README table quotes these):
   emulators run in a child process, as the robot's servos and Nano are not in our process (in-process
   they would compete with the SDK's busy-wait for the GIL).
 - loop_lateness_ms / overruns: the same emulated daemon on the WallClock for D s (60 s) with a CPU-hog
-  child spinning on the other core (sched_setaffinity: hog on the last CPU, this process on the first,
-  for the duration; the hog has its own deadline and is killed at the end); the worst tick is named
-  (tick, mode) and the garbage collector's pauses are recorded beside it; `stalls` lists ticks later than
-  5 ms (or overrun) with the loop thread's CPU time since the previous tick against the wall time, which
-  tells a stall in our code from a descheduled process, and `steal_ms` is each CPU's steal time over the
-  run (a virtual machine's vCPU held by the hypervisor: every process stalls). The daemon runs as `avisd run`
-  runs it (freeze_gc: the start-up heap frozen out of the collector). Lateness is tick start minus
+  child spinning on the other core (sched_setaffinity: hog on the last CPU, this process on the first, for
+  the duration; the hog has its own deadline and is killed at the end); the worst tick is named (tick,
+  mode) and the garbage collector's pauses are recorded beside it; `stalls` lists ticks later than 5 ms
+  (or overrun) with the loop thread's CPU time since the previous tick against the wall time, which tells
+  a stall in our code from a descheduled process, and `steal_ms` is each CPU's steal time over the run (a
+  virtual machine's vCPU held by the hypervisor: every process stalls). `machine_pauses`: an independent
+  witness process on the hog's CPU (SCHED_FIFO where allowed) notes every gap > 20 ms of its own 0.5 ms
+  sleeps; each overrun is marked as during a pause (its window overlaps a witness gap: a real-time process
+  on the other CPU could not run either) or unexplained (a stall of our own). The daemon runs as `avisd
+  run` runs it (freeze_gc: the start-up heap frozen out of the collector). Lateness is tick start minus
   its absolute deadline. Beside it, `naive`: a research-script loop doing the same work per tick (sync
   read, sensor frame, controller.step, interlock guard, goal write, all on the loop thread) and then
   `time.sleep(1/30)`; its lateness is measured against the same 30 Hz grid, so it shows the drift.
@@ -90,6 +93,34 @@ stop.wait(float(sys.argv[3]))
 bus.stop()
 board.stop()
 """
+# The pause witness: an independent process on the hog's CPU, SCHED_FIFO where allowed (it preempts the
+# hog; it never runs on the loop's CPU), waking every 0.5 ms and writing down every gap of its own
+# monotonic clock longer than PAUSE_S. A daemon overrun during one of its gaps happened while a
+# process on the OTHER CPU, at real-time priority, could not run either: the whole machine (a
+# virtual machine's vCPUs held by the hypervisor) paused, which no code in the guest can prevent.
+PAUSE_S = 0.02
+WITNESS_CHILD = """
+import json, os, signal, sys, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+policy = "SCHED_OTHER"
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    policy = "SCHED_FIFO"
+except (OSError, AttributeError):
+    pass
+gap_s, end = float(sys.argv[1]), time.monotonic() + float(sys.argv[2])
+gaps = []
+prev = time.monotonic()
+while not stop and prev < end:
+    time.sleep(0.0005)
+    now = time.monotonic()
+    if now - prev > gap_s and len(gaps) < 10000:
+        gaps.append([prev, now - prev])
+    prev = now
+print(json.dumps({"policy": policy, "gaps": gaps}), flush=True)
+"""
+
 HOG_CHILD = """
 import sys, time
 end = time.monotonic() + float(sys.argv[1])
@@ -300,12 +331,15 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
     run_lateness: list[float] = []
     worst: dict[str, Any] = {"lateness_s": -1.0}
     stalls: list[dict[str, Any]] = []
-    last = [time.perf_counter(), time.thread_time()]
+    overrun_windows: list[tuple[float, float]] = []  # monotonic [previous tick's end, this tick's end]
+    last = [time.perf_counter(), time.thread_time(), time.monotonic()]
 
     def observe(rec: TickRecord) -> None:
         # A late or overrun tick: wall time vs the loop thread's CPU time since the previous tick ended
         # (CPU near the wall time: the loop computed; near zero: it was blocked or descheduled).
-        now = [time.perf_counter(), time.thread_time()]
+        now = [time.perf_counter(), time.thread_time(), time.monotonic()]
+        if rec.overrun:
+            overrun_windows.append((last[2], now[2]))
         if (rec.lateness_s > STALL_S or rec.overrun) and len(stalls) < MAX_STALLS:
             stalls.append(
                 {
@@ -345,6 +379,7 @@ async def _emulated_daemon_run(cfg: Config, n_ticks: int) -> dict[str, Any]:
             "mode": worst.get("mode"),
         },
         "stalls": stalls,
+        "overrun_windows": overrun_windows,
         "status": status,
     }
 
@@ -392,6 +427,46 @@ def cpu_hog(lifetime_s: float) -> Iterator[dict[str, Any]]:
         os.sched_setaffinity(0, saved)
         proc.kill()
         proc.wait()
+
+
+@contextlib.contextmanager
+def pause_witness(lifetime_s: float, cpu: int | None) -> Iterator[dict[str, Any]]:
+    """Run WITNESS_CHILD pinned to `cpu` while the block runs; afterwards `out` holds its policy and gaps
+    ([start_s, length_s] on the system-wide monotonic clock, comparable with this process's)."""
+    out: dict[str, Any] = {"policy": None, "gaps": []}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WITNESS_CHILD, str(PAUSE_S), str(lifetime_s)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        if cpu is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(proc.pid, {cpu})
+        yield out
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            stdout, _ = proc.communicate(timeout=10.0)
+            out.update(json.loads(stdout.strip().splitlines()[-1]))
+        except (subprocess.TimeoutExpired, ValueError, IndexError):
+            proc.kill()
+            proc.wait()
+            out["error"] = "the witness did not report"
+        out["cpu"] = cpu
+
+
+def attribute_to_pauses(
+    windows: list[tuple[float, float]], gaps: list[tuple[float, float]]
+) -> list[float | None]:
+    """For each late tick's window [start_s, end_s] (from the end of the previous tick to this one's end),
+    the length of the longest witness gap [start_s, length_s] overlapping it, or None: the tick was late
+    while the machine was paused (a gap) or for a reason of its own (None)."""
+    out: list[float | None] = []
+    for w0, w1 in windows:
+        overlap = [g_len for g0, g_len in gaps if g0 < w1 and g0 + g_len > w0]
+        out.append(max(overlap) if overlap else None)
+    return out
 
 
 @contextlib.contextmanager
@@ -536,13 +611,19 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
     # devices the loop waits for, and the SDK's busy-wait on the loop's core does not starve them either.
     with emulators_process(2 * duration_s + 120.0, nice=-10) as (dxl, sb):
         ecfg = emulated_config(cfg, dxl, sb)
-        with cpu_hog(duration_s + 30.0) as hog, gc_pauses() as gc_info:
+        with (
+            cpu_hog(duration_s + 30.0) as hog,
+            pause_witness(duration_s + 60.0, hog.get("hog_cpu") if hog["cpus"] > 1 else None) as witness,
+            gc_pauses() as gc_info,
+        ):
             steal0 = steal_ms()
             daemon = asyncio.run(_emulated_daemon_run(ecfg, n))
             steal1 = steal_ms()
         with cpu_hog(duration_s + 30.0):
             naive = asyncio.run(_naive_loop(ecfg, duration_s))
     loop = daemon["status"]["loop"]
+    gaps = [(float(a), float(b)) for a, b in witness["gaps"]]
+    paused = attribute_to_pauses(daemon["overrun_windows"], gaps)
     return {
         "loop_lateness_ms": pct(daemon["lateness"], P50_P99_MAX, 1e3, 3),
         "overruns": loop["overruns"],
@@ -555,6 +636,19 @@ def bench_loop(cfg: Config, duration_s: float) -> dict[str, Any]:
         "run_lateness_ms": pct(daemon["run_lateness"], P50_P99_MAX, 1e3, 3),
         "worst_tick": daemon["worst"],
         "stalls": daemon["stalls"],
+        "machine_pauses": {
+            "how": f"gaps > {PAUSE_S * 1e3:g} ms of an independent witness process on the hog's CPU "
+            "(see avisd/bench.py WITNESS_CHILD)",
+            "witness_policy": witness.get("policy"),
+            "witness_cpu": witness.get("cpu"),
+            "error": witness.get("error"),
+            "count": len(gaps),
+            "max_ms": round(max((g for _, g in gaps), default=0.0) * 1e3, 1),
+            "total_ms": round(sum(g for _, g in gaps) * 1e3, 1),
+            "overruns_during_a_pause": sum(1 for p in paused if p is not None),
+            "overruns_unexplained": sum(1 for p in paused if p is None),
+            "pause_ms_per_overrun": [None if p is None else round(p * 1e3, 1) for p in paused][:MAX_STALLS],
+        },
         "gc": gc_info,
         "steal_ms": {cpu: round(steal1[cpu] - t, 1) for cpu, t in steal0.items() if cpu in steal1},
         "hog": hog,
@@ -788,6 +882,15 @@ def run_bench(
     return result
 
 
+def _pause_cell(mp: dict[str, Any]) -> str:
+    if not mp or mp.get("error"):
+        return str(mp.get("error", "not measured"))
+    return (
+        f"{mp['overruns_during_a_pause']} ({mp['overruns_unexplained']} unexplained); witness "
+        f"({mp['witness_policy']}) saw {mp['count']} pauses, max {mp['max_ms']} ms"
+    )
+
+
 def format_table(r: dict[str, Any]) -> str:
     c, t, e = r["controller_step_us"], r["tick_us"], r["tick_emulated_us"]
     lat, naive = r["loop_lateness_ms"], r["loop"]["naive_sleep_loop"]
@@ -801,6 +904,11 @@ def format_table(r: dict[str, Any]) -> str:
             f"loop_lateness_ms ({r['loop']['duration_s']:g} s, CPU hog)",
             f"p50 {lat['p50']}, p99 {lat['p99']}, max {lat['max']}; overruns {r['overruns']}",
             "p99 <= 2, 0 overruns",
+        ),
+        (
+            "  of which during a machine pause",
+            _pause_cell(r["loop"].get("machine_pauses", {})),
+            "",
         ),
         (
             "naive sleep(1/30) loop, same work",

@@ -56,3 +56,16 @@ def test_bench_daemon_without_the_sim_never_loads_mujoco(quick_bench):
 def test_bench_daemons_exit_0_on_sigterm(quick_bench):
     assert quick_bench["processes"]["sim"]["exit_code"] == 0
     assert quick_bench["processes"]["no_sim"]["exit_code"] == 0
+
+
+def test_bench_reports_how_many_overruns_fell_in_a_machine_pause(quick_bench):
+    mp = quick_bench["loop"]["machine_pauses"]
+    assert mp["overruns_during_a_pause"] + mp["overruns_unexplained"] == quick_bench["overruns"], mp
+
+
+def test_an_overrun_is_attributed_to_a_witness_gap_only_when_they_overlap():
+    from avisd.bench import attribute_to_pauses
+
+    windows = [(10.0, 10.2), (20.0, 20.05), (30.0, 30.1)]
+    gaps = [(10.05, 0.12), (10.1, 0.03), (29.0, 0.5), (30.09, 0.2)]
+    assert attribute_to_pauses(windows, gaps) == [0.12, None, 0.2]

@@ -16,6 +16,11 @@ Rules:
   each bound moved out to the middle of the gap between the class's edge (its 1 % quantile inside the
   window, so a few IR-dropout tails do not move it) and the nearest other sample, or to the range limit
   when nothing blocks it (soft maximum margin; "don't care" where the data allow).
+- IR dropouts (a raw 0 among readings of something) lift the filtered value toward `mose_none_mm` for tens
+  of ticks; the controller's persistence rides them out. Such dropout-tail samples (filtered value more
+  than `tail_mm` above the same filter with each dropout replaced by the channel's last reading) are left
+  out of the FIT, so they cannot drag a window toward a neighbouring condition (a flange's tail reads like
+  a +45 bevel farther away); they stay in the held-out evaluation, so the accuracy counts them.
 - Held-out accuracy uses a seeded split of contiguous blocks of ticks, stratified by condition (neighbouring
   ticks are nearly identical, so a per-tick split would flatter the fit).
 - Pure functions; printing and files live in avisd/commands/calibrate.py, the figure in avisd/plot.py.
@@ -98,6 +103,33 @@ def lowpass_ir(raw_mm: NDArray[np.float64], *, gain: float, none_mm: float) -> N
     return out
 
 
+def dropout_lift_mm(
+    raw_mm: NDArray[np.float64], *, gain: float, none_mm: float, max_dropout_share: float = 0.05
+) -> NDArray[np.float64]:
+    """(n, k) how much IR dropouts lift the filtered value: lowpass_ir(raw) - lowpass_ir(raw with each
+    dropout replaced by the channel's last reading).
+
+    A 0 is a dropout only on a channel that reads something on all but `max_dropout_share` of the frames:
+    where it is 0 more often (nothing there, or a surface at the edge of the range, e.g. a -45 elbow's crown)
+    the 0s are readings and the lift is 0. Rows without a frame have no lift."""
+    raw = np.asarray(raw_mm, dtype=np.float64)
+    held = raw.copy()
+    for k in range(raw.shape[1]):
+        col = raw[:, k]
+        seen = col[np.isfinite(col)]
+        if seen.size == 0 or (seen <= 0.0).mean() > max_dropout_share:
+            continue
+        last = np.nan
+        for t in range(len(col)):
+            v = col[t]
+            if np.isfinite(v) and v > 0.0:
+                last = v
+            elif np.isfinite(v) and np.isfinite(last):
+                held[t, k] = last
+    lift = lowpass_ir(raw, gain=gain, none_mm=none_mm) - lowpass_ir(held, gain=gain, none_mm=none_mm)
+    return np.where(np.isfinite(lift), lift, 0.0)
+
+
 def filtered_columns(names: Sequence[str]) -> list[str] | None:
     """The recording's own filtered IR0..IR2 trace columns, if it has all three."""
     found: list[str] = []
@@ -113,18 +145,44 @@ def features_from_array(
     a: NDArray[Any], *, settings: ControllerSettings, skip_ticks: int = 30, source: str = "auto"
 ) -> NDArray[np.float64]:
     """(n, 3) filtered IR0..IR2 of a recording, after dropping the first `skip_ticks` (filter settling)."""
+    return features_and_tails(a, settings=settings, skip_ticks=skip_ticks, source=source)[0]
+
+
+def features_and_tails(
+    a: NDArray[Any],
+    *,
+    settings: ControllerSettings,
+    skip_ticks: int = 30,
+    source: str = "auto",
+    tail_mm: float = 2.0,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """features_from_array, and per kept row whether it is a dropout tail (see the module rules).
+
+    A recording without the raw sensor columns has no tails."""
     names = list(a.dtype.names or ())
     cols = filtered_columns(names) if source in ("auto", "trace") else None
+    has_raw = all(f"sensor.ir{i}_mm" in names for i in range(3))
+    raw = (
+        np.stack([np.asarray(a[f"sensor.ir{i}_mm"], dtype=np.float64) for i in range(3)], axis=1)
+        if has_raw
+        else None
+    )
     if cols is not None:
         x = np.stack([np.asarray(a[c], dtype=np.float64) for c in cols], axis=1)
         x = np.where(np.isfinite(x), x, np.nan)
     elif source == "trace":
         raise ValueError("recording has no filtered MoSe trace columns (mose.ir0..2)")
     else:
-        raw = np.stack([np.asarray(a[f"sensor.ir{i}_mm"], dtype=np.float64) for i in range(3)], axis=1)
+        if raw is None:
+            raise ValueError("recording has neither filtered MoSe trace columns nor sensor.ir0..2_mm")
         x = lowpass_ir(raw, gain=settings.mose_ir_lp_gain, none_mm=settings.mose_none_mm)
-    x = x[skip_ticks:]
-    return x[np.isfinite(x).all(axis=1)]
+    tail: NDArray[np.bool_] = np.zeros(len(x), dtype=bool)
+    if raw is not None and math.isfinite(tail_mm):
+        lift = dropout_lift_mm(raw, gain=settings.mose_ir_lp_gain, none_mm=settings.mose_none_mm)
+        tail = np.asarray((lift > tail_mm).any(axis=1), dtype=bool)
+    x, tail = x[skip_ticks:], tail[skip_ticks:]
+    ok = np.isfinite(x).all(axis=1)
+    return x[ok], tail[ok]
 
 
 @dataclass(frozen=True)
@@ -132,6 +190,7 @@ class Samples:
     x: NDArray[np.float64]  # (n, 3) filtered IR0..IR2 in mm, none_mm = nothing seen
     condition: NDArray[np.str_]  # (n,)
     block: NDArray[np.int64]  # (n,) id of the contiguous block of ticks a sample belongs to (for the split)
+    tail: NDArray[np.bool_] | None = None  # (n,) dropout-tail samples, left out of the fit (None: none)
 
     @property
     def om(self) -> NDArray[np.int64]:
@@ -139,22 +198,29 @@ class Samples:
 
 
 def samples_from_arrays(
-    labelled: Sequence[tuple[str, NDArray[np.float64]]], *, block_ticks: int = 30
+    labelled: Sequence[tuple[str, NDArray[np.float64]] | tuple[str, NDArray[np.float64], NDArray[np.bool_]]],
+    *,
+    block_ticks: int = 30,
 ) -> Samples:
-    """Stack (condition, (n, 3) features) pieces; each piece is cut into blocks of `block_ticks`."""
-    xs, cs, bs = [], [], []
+    """Stack (condition, (n, 3) features[, (n,) dropout-tail mask]) pieces; each piece is cut into blocks
+    of `block_ticks`."""
+    xs, cs, bs, ts = [], [], [], []
     next_block = 0
-    for cond, x in labelled:
+    for piece in labelled:
+        cond, x = piece[0], piece[1]
         c = canonical_condition(cond)
         n = len(x)
         xs.append(np.asarray(x, dtype=np.float64).reshape(n, 3))
         cs.append(np.full(n, c))
+        ts.append(np.asarray(piece[2], dtype=bool) if len(piece) > 2 else np.zeros(n, dtype=bool))
         b = np.arange(n) // max(1, block_ticks)
         bs.append(b + next_block)
         next_block += int(b.max()) + 1 if n else 0
     if not xs:
         raise ValueError("no labelled samples")
-    return Samples(np.concatenate(xs), np.concatenate(cs), np.concatenate(bs).astype(np.int64))
+    return Samples(
+        np.concatenate(xs), np.concatenate(cs), np.concatenate(bs).astype(np.int64), np.concatenate(ts)
+    )
 
 
 def recording_paths(spec: str) -> list[Path]:
@@ -198,11 +264,15 @@ def load_samples(
     skip_ticks: int = 30,
     block_ticks: int = 30,
     source: str = "auto",
+    tail_mm: float = 2.0,
 ) -> Samples:
-    pieces = []
+    pieces: list[tuple[str, NDArray[np.float64], NDArray[np.bool_]]] = []
     for cond, path in specs:
         a = load_recording(path)
-        pieces.append((cond, features_from_array(a, settings=settings, skip_ticks=skip_ticks, source=source)))
+        x, tail = features_and_tails(
+            a, settings=settings, skip_ticks=skip_ticks, source=source, tail_mm=tail_mm
+        )
+        pieces.append((cond, x, tail))
     return samples_from_arrays(pieces, block_ticks=block_ticks)
 
 
@@ -298,6 +368,7 @@ def fit_box(
     margin_mm: float = math.inf,
     edge_quantile: float = 0.0,
     rounds: int = 8,
+    margin_others: NDArray[np.float64] | None = None,
 ) -> Box:
     """One OM's window: a threshold search over its six bounds, then soft maximum-margin bound placement.
 
@@ -307,7 +378,9 @@ def fit_box(
     of the gap between the class's edge (its `edge_quantile` inside the window) and the nearest other
     sample beyond it (within the window in the other two channels), by at most `margin_mm` and never past
     the range limits (0, none_mm): where nothing blocks, the window ends `margin_mm` beyond the data
-    (math.inf: at the limit, "don't care").
+    (math.inf: at the limit, "don't care"). `margin_others` (default: `others`) are the samples the gaps
+    are measured to: fit_windows passes every other condition's samples there, also those an earlier rule
+    row captures, so a window keeps its own margin to them instead of leaning on the rule order.
     """
 
     def score(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> float:
@@ -332,8 +405,9 @@ def fit_box(
     if edge_quantile > 0 and len(inside):
         lo = np.maximum(lo, np.quantile(inside, edge_quantile, axis=0))
         hi = np.minimum(hi, np.quantile(inside, 1.0 - edge_quantile, axis=0))
+    near = others if margin_others is None else margin_others
     for d in range(3):
-        cand = others[_inside_except(lo, hi, others, d), d]
+        cand = near[_inside_except(lo, hi, near, d), d]
         below = cand[cand < lo[d]]
         above = cand[cand > hi[d]]
         gap_lo = 0.5 * (lo[d] - below.max()) if below.size else math.inf
@@ -355,7 +429,9 @@ def fit_windows(
     edge_quantile: float = 0.0,
 ) -> dict[int, Box]:
     """Windows per OM 2..5 (only for OMs present in `om`), fitted in rule order: a sample an earlier row
-    already captures is out of reach of the later rows, so it neither counts for nor against them."""
+    already captures is out of reach of the later rows, so it neither counts for nor against them in the
+    search; the margins are still kept to it (fit_box's margin_others), so a window that borders an
+    earlier row's condition does not end right at its samples."""
     windows: dict[int, Box] = {}
     captured = np.zeros(len(x), dtype=bool)
     for k in OMS:
@@ -371,6 +447,7 @@ def fit_windows(
             other_weight=other_weight,
             margin_mm=margin_mm,
             edge_quantile=edge_quantile,
+            margin_others=x[~cls],
         )
         captured |= _inside(windows[k], x)
     return windows
@@ -428,10 +505,11 @@ def calibrate(
     base = base or ControllerSettings()
     test = split_blocks(samples.block, samples.condition, test_fraction=test_fraction, seed=seed)
     train = ~test
+    fit = train if samples.tail is None else train & ~samples.tail
     om = samples.om
     windows = fit_windows(
-        samples.x[train],
-        om[train],
+        samples.x[fit],
+        om[fit],
         none_mm=base.mose_none_mm,
         trim=trim,
         margin_mm=margin_mm,

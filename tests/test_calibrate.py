@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from avisd.calibrate import (
     calibration_toml,
     canonical_condition,
     classify,
+    features_from_array,
     fit_windows,
     lowpass_ir,
     samples_from_arrays,
@@ -193,8 +195,8 @@ def test_calibrate_command_rejects_an_unknown_condition(
     assert "unknown condition" in capsys.readouterr().err
 
 
-def test_sim_recording_labels_the_zone_and_the_approach(tmp_path: Path) -> None:
-    from avisd.commands.calibrate import SIM_ZONES, record_sim_conditions
+def test_sim_recording_labels_the_zone_the_shipped_window_reads_and_the_approach(tmp_path: Path) -> None:
+    from avisd.commands.calibrate import record_sim_conditions
 
     files = record_sim_conditions(
         tmp_path,
@@ -203,14 +205,29 @@ def test_sim_recording_labels_the_zone_and_the_approach(tmp_path: Path) -> None:
         zone_positions=2,
         approach_mm=(100.0,),
         straight_at_mm=(400.0,),
+        scan_mm=(0.0, 100.0, 10.0),
     )
     labels = sorted(p.parent.name for p in files)
     assert labels == ["minus45", "minus45", "normal", "normal"]
     held = np.load(files[0])
     assert len(held) == 40 and set(held["mode"].tolist()) == {b"HOLD"}
-    z1 = SIM_ZONES["minus45"][1][1]
-    assert (tmp_path / "normal" / f"exp1-minus45-{z1 + 100.0:.1f}mm.npy").exists()
-    # The -45 zone: the down sensor sees nothing; 100 mm before it, it sees the pipe.
-    zone_ir2 = np.load(tmp_path / "minus45" / f"exp1-minus45-{z1:.1f}mm.npy")["sensor.ir2_mm"]
-    approach_ir2 = np.load(tmp_path / "normal" / f"exp1-minus45-{z1 + 100.0:.1f}mm.npy")["sensor.ir2_mm"]
-    assert np.nanmedian(zone_ir2) == 0.0 and np.nanmedian(approach_ir2) > 0.0
+    # The -45 zone is where the held robot's filtered IR2 reads inside the shipped OM 4 window; 100 mm
+    # before it, the down sensor sees the pipe.
+    settings = ControllerSettings()
+
+    def ir2_mm(path: Path) -> float:
+        return float(np.median(features_from_array(np.load(path), settings=settings, skip_ticks=20)[:, 2]))
+
+    assert all(ir2_mm(f) >= settings.om4_ir2_min_mm for f in files if f.parent.name == "minus45")
+    approach = [f for f in files if f.parent.name == "normal" and f.stem.startswith("exp1-minus45")]
+    assert len(approach) == 1 and ir2_mm(approach[0]) < settings.om4_ir2_min_mm
+
+
+def test_sim_zones_read_the_windows_from_the_given_settings() -> None:
+    from avisd.commands.calibrate import SIM_ZONES
+
+    moved = replace(ControllerSettings(), om5_ir0_min_mm=50.0, om5_ir0_max_mm=70.0)
+    assert SIM_ZONES["obstacle"].windows(moved) == ((0, 50.0, 70.0),)
+    assert SIM_ZONES["obstacle"].windows(ControllerSettings()) == (
+        (0, ControllerSettings().om5_ir0_min_mm, ControllerSettings().om5_ir0_max_mm),
+    )

@@ -16,6 +16,7 @@ import math
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -122,7 +123,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--config", type=Path, default=None, metavar="TOML", help="config ([sim], [joints], ...)")
     r.add_argument(
         "--conditions",
-        default=",".join(SIM_ZONES),
+        default=",".join(["normal", *SIM_ZONES]),
         help="comma-separated conditions to record (default: all: %(default)s)",
     )
     r.add_argument("--ticks", type=int, default=60, help="ticks held per placement (default: %(default)s)")
@@ -250,22 +251,68 @@ def _print_report(result: Any, none_mm: float, written: str | None, plotted: str
         print(f"plot: {plotted}")
 
 
-# Where the simulation shows each condition: (scenario, zone of front-foot distance before the scenario's
-# feature, mm). Read off a sweep of the simulated IR readings: the flange and the +45 bevel look alike to
-# IR0 until ~110 mm (IR2 then drops on the bevel, IR1 sees the flange rim); +90 and +135 show IR1 from
-# ~400 and ~700 mm; -45 loses IR2 only within ~40 mm. Where a transition should start is the SISN
-# sequences' business (issue 5): move the zones with them.
-SIM_ZONES: dict[str, tuple[str, tuple[float, float]]] = {
-    "obstacle": ("exp1-flange", (96.0, 104.0)),
-    "plus45": ("exp1-plus45", (100.0, 115.0)),
-    "plus90": ("exp1-plus90", (200.0, 300.0)),
-    "plus135": ("exp1-plus135", (400.0, 500.0)),
-    "minus45": ("exp1-minus45", (0.0, 40.0)),
+# Where the simulation labels each condition. The zone is not a distance of our own: it is where the
+# SHIPPED design (the base config's [controller], by key) wants the transition decided, as a filtered-IR
+# window on the channel(s) that say where the robot is; the recorder finds the front-foot distances before
+# the scenario's feature where a held robot reads inside it (a scan, then bisection of both edges), so the
+# zones follow the design when its windows move. What the fit then learns are the other channels' bounds
+# (what tells the conditions apart) and how far each window may reach.
+# - flange: OM 5's IR0 window (21..40 mm), where the rule ARMS OM 5 (the arm latch; LoCo then backs off
+#   until IR0 reads mose_backoff_mm, where SISN3 starts, and mose_near_mm slows LoCo so a stance falls in
+#   the window). So the zone is the arming window, not where SISN3 starts (the old zone, from before the
+#   latch). The approach, the back-off stretch included, is labelled normal: that pins the window's top
+#   near the design's 40 mm from the flange's own data, short of where a +45 bevel reads like a flange
+#   (IR0 ~50 mm on; arming on a bevel there would start SISN3 on it). Nearer than the window's floor the
+#   flange face cuts the down ray (IR2 reads like a bevel): never recorded.
+# - +45: the same IR0 window. The slow-down puts a stance there, and IR2 (below the pipe reading on a
+#   bevel, on it at a flange) is what must tell the two apart at that stance. Its approach is labelled
+#   from 5 mm beyond: those readings are the ones OM 5 must not take.
+# - +90: OM 2's IR0 window. +135: OM 2's IR0 and IR1 windows (IR1 reads ~0.7 x IR0 there, so a wall seen
+#   that near is below the IR1 floor that keeps a flange's rim out of OM 2).
+# - -45: IR2 at or above OM 4's floor (the down ray passes the elbow's crown; IR0 sees nothing).
+# A zone is cut to SIM_ZONE_DEPTH_MM from its far edge. The approach, labelled normal (it must not trigger
+# a transition), starts guard_mm beyond the far edge, or where `approach_from` reads, and is sampled
+# at SIM_APPROACH_MM from there.
+@dataclass(frozen=True)
+class SimZone:
+    scenario: str
+    # (IR channel, settings key of the lower bound, settings key of the upper bound) on filtered IR in mm
+    bounds: tuple[tuple[int, str, str], ...]
+    # (IR channel, settings key): the approach starts where that channel reads at least this, if farther
+    approach_from: tuple[int, str] | None = None
+    guard_mm: float = 5.0  # the approach starts at least this far beyond the zone's far edge
+
+    def windows(self, settings: Any) -> tuple[tuple[int, float, float], ...]:
+        return tuple(
+            (ch, float(getattr(settings, lo)), float(getattr(settings, hi))) for ch, lo, hi in self.bounds
+        )
+
+
+SIM_ZONES: dict[str, SimZone] = {
+    "obstacle": SimZone("exp1-flange", ((0, "om5_ir0_min_mm", "om5_ir0_max_mm"),)),
+    "plus45": SimZone("exp1-plus45", ((0, "om5_ir0_min_mm", "om5_ir0_max_mm"),)),
+    "plus90": SimZone("exp1-plus90", ((0, "om2_ir0_min_mm", "om2_ir0_max_mm"),), guard_mm=20.0),
+    "plus135": SimZone(
+        "exp1-plus135",
+        ((0, "om2_ir0_min_mm", "om2_ir0_max_mm"), (1, "om2_ir1_min_mm", "om2_ir1_max_mm")),
+        guard_mm=20.0,
+    ),
+    "minus45": SimZone("exp1-minus45", ((2, "om4_ir2_min_mm", "om4_ir2_max_mm"),)),
 }
-# Beyond each zone (mm past its far end), labelled normal: the approach must not trigger the transition.
-SIM_APPROACH_MM: tuple[float, ...] = (25, 28, 31, 34, 37, 40, 45, 50, 60, 75, 90, 120, 150)
+# The guard: the approach is labelled not nearer than 5 mm beyond a zone, because held placements read ~1 mm
+# apart from one noise seed to the next, so sharper labels only teach noise. 10 mm for +90 and +135: their
+# zones end at the top of OM 2's IR0 window, where an IR0 dropout (raw 0 = 400 mm) lifts the filtered IR0
+# ~35 mm, above the window for ~15 ticks, and a 5 mm guard left those ticks in the approach's range.
+# Approach placements, mm beyond the approach's start: dense first, because the held-out split moves whole
+# placements and a gap it leaves in the training share would let a window reach into the approach.
+SIM_APPROACH_MM: tuple[float, ...] = (
+    *(1.5 * i for i in range(8)),  # 0..10.5 mm
+    *(13, 16, 20, 25, 30, 35, 45, 55, 70, 85, 115, 145),
+)
 SIM_STRAIGHT_AT_MM: tuple[float, ...] = (200.0, 600.0, 1000.0, 1400.0)  # hind foot on "straight"
 SIM_ZONE_POSITIONS = 21
+SIM_ZONE_DEPTH_MM = 40.0  # a zone reaches at most this far nearer than its far edge
+SIM_SCAN_MM: tuple[float, float, float] = (0.0, 700.0, 5.0)  # front-foot distances scanned: from, to, step
 
 
 def run_mose_record(args: argparse.Namespace) -> int:
@@ -300,6 +347,7 @@ def record_sim_conditions(
     zone_positions: int = SIM_ZONE_POSITIONS,
     approach_mm: Sequence[float] = SIM_APPROACH_MM,
     straight_at_mm: Sequence[float] = SIM_STRAIGHT_AT_MM,
+    scan_mm: tuple[float, float, float] = SIM_SCAN_MM,
     progress: Callable[[str], None] | None = None,
 ) -> list[Path]:
     """Static labelled recordings in the simulation (see `mose-record`); returns the files written."""
@@ -307,9 +355,90 @@ def record_sim_conditions(
 
     return asyncio.run(
         _record_all(
-            outdir, conditions, config, ticks, seed, zone_positions, approach_mm, straight_at_mm, progress
+            outdir,
+            conditions,
+            config,
+            ticks,
+            seed,
+            zone_positions,
+            approach_mm,
+            straight_at_mm,
+            scan_mm,
+            progress,
         )
     )
+
+
+async def find_zone_mm(
+    cfg: Any,
+    sc: Any,
+    zone: SimZone,
+    *,
+    feature_mm: float,
+    span_mm: float,
+    scan_mm: tuple[float, float, float],
+    ticks: int = 60,
+) -> tuple[float, float, float]:
+    """(near, far, approach) front-foot distances before the feature, mm: where a held robot reads inside
+    the zone, and where its approach starts.
+
+    The first run of matching placements on the scan grid (nearest the feature), both edges bisected to
+    0.5 mm, cut to SIM_ZONE_DEPTH_MM from the far edge. A placement where the robot does not fit is no match.
+    The approach starts the zone's guard_mm beyond the far edge, or (`approach_from`) where the scan beyond it
+    first reads at least the key's value (bisected), if that is farther.
+    """
+    windows = zone.windows(cfg.controller)
+    none_mm = cfg.controller.mose_none_mm
+    cache: dict[float, list[float] | None] = {}
+
+    async def reading(d_mm: float) -> list[float] | None:
+        if d_mm not in cache:
+            cache[d_mm] = await _probe_ir_mm(cfg, sc, feature_mm - d_mm - span_mm, none_mm, ticks)
+        return cache[d_mm]
+
+    async def inside(d_mm: float) -> bool:
+        ir = await reading(d_mm)
+        return ir is not None and all(lo <= ir[ch] <= hi for ch, lo, hi in windows)
+
+    async def edge(out_mm: float, in_mm: float, test: Callable[[float], Any] = inside) -> float:
+        while abs(out_mm - in_mm) > 0.5:  # bisect between a miss and a match
+            mid = 0.5 * (out_mm + in_mm)
+            out_mm, in_mm = (out_mm, mid) if await test(mid) else (mid, in_mm)
+        return in_mm
+
+    d0, d1, step = scan_mm
+    grid = [d0 + i * step for i in range(int((d1 - d0) / step) + 1)]
+    first = None
+    for i, d in enumerate(grid):
+        if await inside(d):
+            first = i
+            break
+    if first is None:
+        shown = ", ".join(f"IR{ch} {lo:g}..{hi:g} mm" for ch, lo, hi in windows)
+        raise ValueError(
+            f"{sc.name}: no placement {d0:g}..{d1:g} mm before the feature reads {shown} (the zone of {zone})"
+        )
+    last = first
+    while last + 1 < len(grid) and await inside(grid[last + 1]):
+        last += 1
+    far = await edge(grid[last + 1], grid[last]) if last + 1 < len(grid) else grid[last]
+    near = await edge(grid[first - 1], grid[first]) if first > 0 else grid[first]
+    approach = far + zone.guard_mm
+    if zone.approach_from is not None:
+        ch, key = zone.approach_from
+        start_mm = float(getattr(cfg.controller, key))
+
+        async def beyond(d_mm: float) -> bool:
+            ir = await reading(d_mm)
+            return ir is not None and ir[ch] >= start_mm
+
+        prev = far
+        for d in (g for g in grid if g > far):
+            if await beyond(d):
+                approach = max(approach, await edge(prev, d, beyond))
+                break
+            prev = d
+    return max(near, far - SIM_ZONE_DEPTH_MM), far, approach
 
 
 async def _record_all(
@@ -321,6 +450,7 @@ async def _record_all(
     zone_positions: int,
     approach_mm: Sequence[float],
     straight_at_mm: Sequence[float],
+    scan_mm: tuple[float, float, float],
     progress: Callable[[str], None] | None,
 ) -> list[Path]:
     import dataclasses
@@ -337,15 +467,23 @@ async def _record_all(
             sc = _fixed_start(load_scenario("straight"))
             plan += [("normal", sc, at, f"straight-{at:.0f}mm") for at in straight_at_mm]
             continue
-        name, (z0, z1) = SIM_ZONES[cond]
-        sc = _fixed_start(load_scenario(name))
+        zone = SIM_ZONES[cond]
+        sc = _fixed_start(load_scenario(zone.scenario))
         feature_mm = sc.flanges[0].at_mm if sc.flanges else sc.segments[0].length_mm
         span_mm = await _foot_span_mm(cfg, sc)
-        zone = np.linspace(z0, z1, max(1, zone_positions)).tolist()
-        for d in zone:
-            plan.append((cond, sc, feature_mm - d - span_mm, f"{name}-{d:.1f}mm"))
+        z0, z1, a0 = await find_zone_mm(
+            cfg, sc, zone, feature_mm=feature_mm, span_mm=span_mm, scan_mm=scan_mm, ticks=ticks
+        )
+        if progress is not None:
+            shown = ", ".join(f"IR{ch} {lo:g}..{hi:g}" for ch, lo, hi in zone.windows(cfg.controller))
+            progress(
+                f"  {cond}: {shown} mm reads at front foot {z0:.1f}..{z1:.1f} mm before the feature;"
+                f" approach (normal) from {a0:.1f} mm"
+            )
+        for d in np.linspace(z0, z1, max(1, zone_positions)).tolist():
+            plan.append((cond, sc, feature_mm - d - span_mm, f"{zone.scenario}-{d:.1f}mm"))
         for e in approach_mm:
-            plan.append(("normal", sc, feature_mm - (z1 + e) - span_mm, f"{name}-{z1 + e:.1f}mm"))
+            plan.append(("normal", sc, feature_mm - (a0 + e) - span_mm, f"{zone.scenario}-{a0 + e:.1f}mm"))
     written: list[Path] = []
     skipped = 0
     for k, (label, sc, at_mm, stem) in enumerate(plan):
@@ -364,10 +502,54 @@ async def _record_all(
     return written
 
 
-def _fixed_start(sc: Any) -> Any:
+async def _probe_ir_mm(cfg: Any, sc: Any, at_mm: float, none_mm: float, ticks: int) -> list[float] | None:
+    """Median IR0..IR2 (raw 0 = none_mm) of a robot held at hind foot `at_mm` for `ticks` ticks, over their
+    second half (the held robot still settles at first, and the fit skips those ticks too); None where the
+    robot does not fit."""
     import dataclasses
 
-    return dataclasses.replace(sc, randomize=dataclasses.replace(sc.randomize, start_mm=0.0))
+    import numpy as np
+
+    from avisd.clock import VirtualClock
+    from avisd.daemon import Daemon
+    from avisd.records import TickRecord
+    from avisd.simrun import sim_hal
+    from hal.sim.scenario import ScenarioError
+
+    rows: list[tuple[float, ...]] = []
+
+    def keep(rec: TickRecord) -> None:
+        if rec.sensors is not None:
+            rows.append(tuple(rec.sensors.ir_mm[:3]))
+
+    clock = VirtualClock()
+    try:
+        hal = sim_hal(cfg, clock.now, dataclasses.replace(sc, start_mm=at_mm), 0, 0)
+    except ScenarioError:
+        return None
+    daemon = Daemon(cfg, hal, clock, observers=(keep,), autostart=False)
+    try:
+        await daemon.open()
+        await daemon.run(max_ticks=ticks)
+    finally:
+        await daemon.close()
+    if not rows:
+        return None
+    raw = np.asarray(rows[len(rows) // 2 :], dtype=np.float64)
+    return np.median(np.where(raw > 0.0, np.minimum(raw, none_mm), none_mm), axis=0).tolist()
+
+
+def _fixed_start(sc: Any) -> Any:
+    """The scenario with the placement fixed: no random start offset, and the magnet force and friction
+    not drawn per seed either (they change how the held robot settles, and so its readings, by up to ~5 mm
+    on the +135 bevel, and the zone found by the scan must be where the recordings stand). The IR noise
+    and dropouts stay random per seed."""
+    import dataclasses
+
+    fixed = dataclasses.replace(
+        sc.randomize, start_mm=0.0, magnet_force_scale=(1.0, 1.0), friction_scale=(1.0, 1.0)
+    )
+    return dataclasses.replace(sc, randomize=fixed)
 
 
 async def _foot_span_mm(cfg: Any, sc: Any) -> float:

@@ -369,6 +369,7 @@ def fit_box(
     edge_quantile: float = 0.0,
     rounds: int = 8,
     margin_others: NDArray[np.float64] | None = None,
+    dropout: tuple[float, int] | None = None,
 ) -> Box:
     """One OM's window: a threshold search over its six bounds, then soft maximum-margin bound placement.
 
@@ -381,6 +382,12 @@ def fit_box(
     (math.inf: at the limit, "don't care"). `margin_others` (default: `others`) are the samples the gaps
     are measured to: fit_windows passes every other condition's samples there, also those an earlier rule
     row captures, so a window keeps its own margin to them instead of leaning on the rule order.
+    `dropout` = (the filter's gain, the rule's persistence in ticks): a dropout lifts a filtered reading v
+    to v + gain*(none_mm - v), and it decays by (1 - gain) a tick, so another condition's reading below a
+    lower bound reaches into the window for the whole persistence unless the bound is above
+    v + gain*(none_mm - v)*(1 - gain)**(persist - 1). A lower bound is kept above that reach of the nearest
+    other sample below, up to the class's own edge (readings only ever rise in a dropout, so upper bounds
+    need no such care).
     """
 
     def score(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> float:
@@ -412,7 +419,13 @@ def fit_box(
         above = cand[cand > hi[d]]
         gap_lo = 0.5 * (lo[d] - below.max()) if below.size else math.inf
         gap_hi = 0.5 * (above.min() - hi[d]) if above.size else math.inf
+        edge_lo = lo[d]
         lo[d] = max(0.0, lo[d] - min(gap_lo, margin_mm))
+        if dropout is not None and below.size:
+            gain, persist = dropout
+            v = float(below.max())
+            reach = v + gain * (none_mm - v) * (1.0 - gain) ** (persist - 1)
+            lo[d] = max(lo[d], min(reach + 0.1, edge_lo))
         hi[d] = min(none_mm, hi[d] + min(gap_hi, margin_mm))
     w = [(float(np.clip(lo[d], 0.0, none_mm)), float(np.clip(hi[d], 0.0, none_mm))) for d in range(3)]
     return (w[0], w[1], w[2])
@@ -427,6 +440,7 @@ def fit_windows(
     other_weight: float = 1.0,
     margin_mm: float = math.inf,
     edge_quantile: float = 0.0,
+    dropout: tuple[float, int] | None = None,
 ) -> dict[int, Box]:
     """Windows per OM 2..5 (only for OMs present in `om`), fitted in rule order: a sample an earlier row
     already captures is out of reach of the later rows, so it neither counts for nor against them in the
@@ -448,6 +462,7 @@ def fit_windows(
             margin_mm=margin_mm,
             edge_quantile=edge_quantile,
             margin_others=x[~cls],
+            dropout=dropout,
         )
         captured |= _inside(windows[k], x)
     return windows
@@ -501,6 +516,7 @@ def calibrate(
     margin_mm: float = math.inf,
     edge_quantile: float = 0.01,
     sources: Sequence[str] = (),
+    dropout_aware: bool = True,
 ) -> Calibration:
     base = base or ControllerSettings()
     test = split_blocks(samples.block, samples.condition, test_fraction=test_fraction, seed=seed)
@@ -514,6 +530,7 @@ def calibrate(
         trim=trim,
         margin_mm=margin_mm,
         edge_quantile=edge_quantile,
+        dropout=(base.mose_ir_lp_gain, base.mose_persist_ticks) if dropout_aware else None,
     )
     settings = apply_windows(base, windows)
     # Evaluate the rounded table, exactly as the daemon will use it.

@@ -15,6 +15,7 @@ from avisd.calibrate import (
     calibration_toml,
     canonical_condition,
     classify,
+    features_and_tails,
     features_from_array,
     fit_windows,
     lowpass_ir,
@@ -88,6 +89,64 @@ def test_margin_cap_keeps_windows_near_the_data() -> None:
     assert box[0] == (NONE - 20.0, NONE)  # "sees nothing ahead", not "don't care"
     assert box[2][1] == pytest.approx(250.0 + 20.0, abs=1.0)  # 20 mm beyond the farthest reading
     assert 90.0 < box[2][0] < 150.0  # below: the middle of the gap to the crawl readings
+
+
+def _flange_and_bevel(rng: np.random.Generator, n: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """A flange (OM 5) and a +45 bevel (OM 3) seen at the same IR0: only IR2 tells them apart."""
+    flange = _cluster(rng, ((21.0, 40.0), None, (30.0, 31.0)), n)
+    bevel = _cluster(rng, ((21.0, 40.0), None, (10.0, 22.0)), n)
+    x = np.concatenate([flange, bevel])
+    return x, np.array([5] * n + [3] * n)
+
+
+def test_a_window_keeps_its_margin_to_samples_an_earlier_row_captures() -> None:
+    x, om = _flange_and_bevel(np.random.default_rng(5))
+    w = fit_windows(x, om, none_mm=NONE)
+    assert w[3][2][1] == pytest.approx(26.0, abs=1.0)  # OM 3 (tested first): the middle of 22 | 30
+    assert 24.0 < w[5][2][0] < 28.0  # OM 5's IR2 floor in that gap too, not "any" behind OM 3
+
+
+def test_a_lower_bound_stays_above_where_a_dropout_tail_below_it_lasts_the_persistence() -> None:
+    x, om = _flange_and_bevel(np.random.default_rng(6))
+    # A dropout lifts a bevel's 22 mm IR2 to 22 + 0.1 * 378 and it takes 15 ticks to fall back under
+    # 22 + 37.8 * 0.9**14 = 30.7: above the flange's own readings, so the floor goes to the flange's edge.
+    aware = fit_windows(x, om, none_mm=NONE, dropout=(0.1, 15))[5][2][0]
+    plain = fit_windows(x, om, none_mm=NONE)[5][2][0]
+    assert aware == pytest.approx(30.0, abs=0.15)
+    assert plain < 28.0
+    # With a long persistence the tail is gone in time: the floor stays in the middle of the gap.
+    assert fit_windows(x, om, none_mm=NONE, dropout=(0.1, 60))[5][2][0] == pytest.approx(plain)
+
+
+def test_dropout_tails_are_marked_but_a_channel_that_sees_nothing_is_not() -> None:
+    n = 80
+    raw = np.zeros((n, 3))
+    raw[:, 0] = 40.0
+    raw[50, 0] = 0.0  # one dropout on IR0
+    raw[:, 2] = 31.0
+    a = np.zeros(n, dtype=[(f"sensor.ir{i}_mm", "f8") for i in range(3)])
+    for i in range(3):
+        a[f"sensor.ir{i}_mm"] = raw[:, i]
+    x, tail = features_and_tails(a, settings=ControllerSettings(), skip_ticks=30)
+    assert len(x) == 50 and x[0, 1] == NONE  # IR1 saw nothing throughout: 400, no tail
+    assert not tail[:20].any() and tail[20]  # row 20 = tick 50, the dropout
+    assert x[20, 0] == pytest.approx(40.0 + 0.1 * (NONE - 40.0))
+    assert tail[20:40].all() and not tail[-1]  # 36 mm decays under 2 mm within ~28 ticks
+
+
+def test_calibrate_fits_without_the_dropout_tails_but_scores_them() -> None:
+    rng = np.random.default_rng(8)
+    n = 600
+    flange = _cluster(rng, ((21.0, 40.0), None, (50.0, 90.0)), n)  # clear of the base's other rows
+    normal = _cluster(rng, ((70.0, 150.0), None, (50.0, 90.0)), n)
+    flange[::10, 0] = rng.uniform(60.0, 62.0, n // 10)  # every tenth flange sample lifted by a dropout
+    tail = np.zeros(n, dtype=bool)
+    tail[::10] = True
+    cal = calibrate(samples_from_arrays([("obstacle", flange, tail), ("normal", normal)]), seed=0)
+    assert cal.windows[5][0][1] == pytest.approx(55.0, abs=1.0)  # the middle of 40 | 70: tails ignored
+    assert cal.test_accuracy == pytest.approx(1.0 - 0.05, abs=0.02)  # and scored: they are the misses
+    unmarked = calibrate(samples_from_arrays([("obstacle", flange), ("normal", normal)]), seed=0)
+    assert unmarked.windows[5][0][1] > 62.0  # taken as flange readings, they drag the top out
 
 
 def test_confusion_rows_are_conditions_and_columns_oms() -> None:

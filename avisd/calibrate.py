@@ -493,6 +493,8 @@ class Calibration:
     conditions: tuple[str, ...]  # rows of `confusion`, in CONDITIONS order
     confusion: NDArray[np.int64]  # (conditions, 5): held-out samples of each condition classified as OM 1..5
     sources: tuple[str, ...] = ()
+    n_test_tail: int = 0  # held-out samples in a dropout tail (counted in test_accuracy)
+    test_accuracy_clean: float = float("nan")  # held-out accuracy without them
 
 
 def apply_windows(base: ControllerSettings, windows: Mapping[int, Box]) -> ControllerSettings:
@@ -542,6 +544,8 @@ def calibrate(
         sel = test & (samples.condition == c)
         confusion[i] = np.bincount(pred[sel] - 1, minlength=5)[:5]
 
+    tails = np.zeros(len(om), dtype=bool) if samples.tail is None else samples.tail
+
     def acc(mask: NDArray[np.bool_]) -> float:
         return float((pred[mask] == om[mask]).mean()) if mask.any() else float("nan")
 
@@ -555,6 +559,8 @@ def calibrate(
         conditions=conds,
         confusion=confusion,
         sources=tuple(sources),
+        n_test_tail=int((test & tails).sum()),
+        test_accuracy_clean=acc(test & ~tails),
     )
 
 

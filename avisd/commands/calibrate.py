@@ -1,6 +1,7 @@
 """`avisd calibrate mose ...`: fit the MoSe rule thresholds from labelled recordings (paper Fig. 4).
 
-`avisd calibrate mose-record DIR`: the labelled recordings for it, from the simulation.
+`avisd calibrate mose-record DIR`: the labelled recordings for it, from the simulation, placed where the
+configured design ([controller] windows, by key: SIM_ZONES) wants each transition decided.
 
 Rules: inputs are CONDITION=PATH (a recording, or a directory of them) or a directory holding one
 sub-directory per condition; prints held-out accuracy and the confusion between conditions; writes the
@@ -98,6 +99,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(robust to IR dropout tails; default: %(default)s)",
     )
     m.add_argument(
+        "--dropout-tail-mm",
+        type=float,
+        default=2.0,
+        metavar="MM",
+        help="samples an IR dropout still lifts by more than this are left out of the fit, not of the "
+        "held-out score (default: %(default)s; inf: use every sample)",
+    )
+    m.add_argument(
         "--source",
         choices=("auto", "trace", "raw"),
         default="auto",
@@ -113,9 +122,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="record labelled MoSe data in the simulation (robot placed and held before each feature)",
         description=textwrap.fill(
             "Record the labelled recordings `avisd calibrate mose` needs, in the simulation: for each "
-            "condition the robot is placed (and held, controller off) at front-foot distances inside the "
-            "condition's zone before the scenario's feature (labelled with the condition) and beyond it "
-            "(labelled normal), plus positions on a straight pipe. Writes DIR/<condition>/*.npy.",
+            "condition the robot is placed (and held, controller off) where it reads inside the "
+            "condition's window of the configured MoSe design ([controller], e.g. OM 5's IR0 window for "
+            "the flange; found by a scan), labelled with the condition, and on its approach beyond a "
+            "guard band (labelled normal), plus positions on a straight pipe. Writes DIR/<condition>/*.npy.",
             78,
         ),
     )
@@ -153,7 +163,12 @@ def run_mose(args: argparse.Namespace) -> int:
     try:
         specs = cal.labelled_specs(args.inputs)
         samples = cal.load_samples(
-            specs, settings=base, skip_ticks=args.skip_ticks, block_ticks=args.block_ticks, source=args.source
+            specs,
+            settings=base,
+            skip_ticks=args.skip_ticks,
+            block_ticks=args.block_ticks,
+            source=args.source,
+            tail_mm=args.dropout_tail_mm,
         )
         result = cal.calibrate(
             samples,
@@ -206,6 +221,8 @@ def include_hint(written: str) -> str:
 def _as_json(result: Any, written: str | None, plotted: str | None, none_mm: float) -> dict[str, Any]:
     return {
         "test_accuracy": result.test_accuracy,
+        "test_accuracy_clean": None if math.isnan(result.test_accuracy_clean) else result.test_accuracy_clean,
+        "n_test_tail": result.n_test_tail,
         "train_accuracy": result.train_accuracy,
         "n_test": result.n_test,
         "n_train": result.n_train,
@@ -228,6 +245,11 @@ def _print_report(result: Any, none_mm: float, written: str | None, plotted: str
     print(
         f"held-out accuracy {100 * result.test_accuracy:.2f} %  (train {100 * result.train_accuracy:.2f} %)"
     )
+    if result.n_test_tail:
+        print(
+            f"  {result.n_test_tail} held-out samples are IR dropout tails (left out of the fit, counted "
+            f"here); without them {100 * result.test_accuracy_clean:.2f} %"
+        )
     print("\nrule table (filtered IR in mm, first match wins, no match = OM 1):")
     print(f"  {'OM':<4}{'ir0':<22}{'ir1':<22}{'ir2':<22}")
     s = result.settings

@@ -4,7 +4,7 @@ Rules:
 - `step(params, state, obs)` returns a new State, the Command and the Trace; it never writes into its
   arguments (State holds fresh arrays every tick) and uses no clock, randomness, logging or I/O.
 - Update order inside a tick: MoSe (OM[t] from the filtered IR and the SISN reset states at t-1; an
-  armed OM 5 waits while LoCo backs off, see controller/settings.py), LoCo
+  armed OM 5 waits while LoCo backs off, an armed OM 4 while LoCo stops, see controller/settings.py), LoCo
   (SPN, CPG, VRN, IK, AN), IPN, SISN (enabled by OM[t]), AUN (AU0 reads the SISN states at t, the other
   layers their predecessor at t-1, eq. 1), MN selection (LoCo when OM = 1, else the AU4 gates).
 - Magnets: the MN layer never commands both feet off, and releases a foot only while the other foot's
@@ -126,7 +126,12 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     om = state.om
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
     both_hold = front_holds and hind_holds
-    if om == 1 and armed:
+    if om == 1 and armed == 4:
+        # OM 4 armed (its rule held while a foot swung): LoCo stops advancing (SP 0, below) and OM 4 starts in
+        # the first double support, before the next step can put the front foot onto a falling elbow's arc.
+        if both_hold:
+            om, armed, count = armed, 0, 0
+    elif om == 1 and armed:
         # OM 5 armed (its rule held nearer than SISN3 can start): LoCo backs off (SP < 0, below) and OM 5
         # starts in the first double support once IR0 has read at least mose_backoff_mm for the persistence
         # time (an IR dropout, raw 0 = nothing, lifts the filtered IR0 above it for a few ticks).
@@ -151,6 +156,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             armed, cand, count = cand, 0, 0
         elif held and both_hold:
             om, cand, count = cand, 0, 0
+        elif held and cand == 4 and s.mose_arm_om4:
+            armed, cand, count = cand, 0, 0
     else:
         r0, r1 = sp.release_idx[sp.om.index(om)]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
@@ -164,7 +171,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # falls inside every MoSe window), 0 while a SISN works.
     sp_target = (s.sp_near if l0 < s.mose_near_mm else s.sp_crawl) if om == 1 else 0.0
     if armed:
-        sp_target = -s.sp_near
+        sp_target = 0.0 if armed == 4 else -s.sp_near
     speed = state.speed + s.spn_speed_gain * (sp_target - state.speed)
     roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
     # Back to LoCo: the CPG restarts where start-up starts it (o = (amp, 0), the double-support window), so

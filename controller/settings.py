@@ -14,9 +14,10 @@ Rules:
   their fields: a slow-down neuron (filtered IR0 < mose_near_mm: LoCo's SP = sp_near, shorter steps, so a
   stance falls inside every window) and an OM 5 arm latch (OM 5 matched nearer than mose_backoff_mm:
   armed at once, double support or not; LoCo backs off at SP = -sp_near until IR0 has read
-  mose_backoff_mm for the persistence time, then OM 5 starts in double support). The defaults are
-  fitted in the MuJoCo world (issue 5); refit them from recordings of the real robot (`avisd calibrate`)
-  before trusting OM 2..5 there.
+  mose_backoff_mm for the persistence time, then OM 5 starts in double support); with mose_arm_om4 an
+  OM 4 rule that held outside double support arms OM 4 the same way, LoCo stopping (SP = 0) instead. The
+  defaults are fitted in the MuJoCo world (issue 5); refit them from recordings of the real robot
+  (`avisd calibrate`) before trusting OM 2..5 there.
 - Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
 """
 
@@ -129,6 +130,15 @@ class ControllerSettings:
             max=400.0,
         ),
     )
+    # OM 4 arm latch (DEV, issue 5): the OM 4 rule can hold only while a foot swings (the double-support
+    # windows are short), and the next step then put the front foot onto a -45 elbow's falling arc, where a
+    # flat sole cannot seat: no double support ever came, stuck with both feet unattached (exp2-pipeline,
+    # seed 0 trial 0). Armed, LoCo's speed command is 0 (the stride shrinks to the home spacing, the swinging
+    # foot is put down) and OM 4 starts in the first double support.
+    mose_arm_om4: bool = field(
+        default=True,
+        metadata=_m("OM 4 rule held outside double support: stop LoCo and start OM 4 in the next one"),
+    )
     mose_near_mm: float = field(
         default=110.0,
         metadata=_m("filtered IR0 below which LoCo crawls at sp_near (0 = never)", "mm", min=0.0, max=400.0),
@@ -194,7 +204,7 @@ class ControllerSettings:
     # with no tilt; 1.5 mm per step brings +-10 deg back under 5 deg in 38..78 s (10 of 10 trials).
     an_leak: float = field(default=0.995, metadata=_m("leak of the AN integrator neuron", min=0.0, max=1.0))
     an_gain: float = field(
-        default=0.002,  # was 0.0005: with the narrow dead band, 4x so a 1-degree roll still steers (see above)
+        default=0.002,  # was 0.0005: 4x with the narrow dead band, so a 1-degree roll still steers (above)
         metadata=_m(
             "AN integration gain per tick on filtered roll (+: step toward the crown)", min=-1.0, max=1.0
         ),

@@ -548,7 +548,11 @@ def _aun(
             if unit in EM_UNITS:
                 w_in[sel, s2 + k, pos0 + s1 + j] = tgt.value[0]
                 continue
-            lo, hi = float(jmin[k]), float(jmax[k])
+            # A target may lie up to the reflex's acceptance band ae (= -beta of its AU2 mode) beyond a joint
+            # limit: the AU3 integrator is clipped to the limit (anti-windup), so the reflex then settles the
+            # joint AT the limit; a target on the limit would stop it ae short of it (issue 5, sisn0.toml).
+            ae = max(0.0, -float(reflex[k].beta))
+            lo, hi = round(float(jmin[k]) - ae, 9), round(float(jmax[k]) + ae, 9)
             for x in tgt.value:
                 tgt.file.num(x, tgt.key, lo, hi)
             w_in[sel, s2 + k, pos0 + s1 + j] = tgt.value[0]

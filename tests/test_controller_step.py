@@ -85,7 +85,7 @@ def test_trace_names_are_one_tuple_per_params_and_cover_every_neuron():
 
 def test_state_names_describe_every_sisn_state():
     assert len(P.sisn.state_names) == sum(n // 2 for n in SISN_NEURONS)
-    assert P.sisn.state_names[P.sisn.offsets[0] + 6].startswith("sisn0.s12: release the hind foot and swing")
+    assert P.sisn.state_names[P.sisn.offsets[0] + 6].startswith("sisn0.s12: fold the apex so the front foot")
 
 
 def test_magnets_are_never_both_off_over_many_cpg_cycles():

@@ -44,7 +44,7 @@ def test_unknown_action_in_a_sisn_state_is_named(data):
 
 
 def test_target_outside_the_joint_limits_is_named(data):
-    edit(data / "sisn0.toml", "set_home = { M1 = -0.800,", "set_home = { M1 = -1.900,")
+    edit(data / "sisn0.toml", "set_home = { M1 = -0.645,", "set_home = { M1 = -1.900,")
     with pytest.raises(WeightsError, match=r"sisn0\.toml: W_D\.set_home\.M1: must be within"):
         load_params(data_dir=data)
 
@@ -52,8 +52,8 @@ def test_target_outside_the_joint_limits_is_named(data):
 def test_target_without_a_rate_is_named(data):
     edit(
         data / "sisn0.toml",
-        "reverse_rear_foot = { M1 = 0.0014, M2 = 0.002 }",
-        "reverse_rear_foot = { M1 = 0.0014 }",
+        "reverse_rear_foot = { M2 = 0.0012 }",
+        "reverse_rear_foot = { }",
     )
     with pytest.raises(WeightsError, match=r"sisn0\.toml: W_E_rs\.reverse_rear_foot\.M2: missing"):
         load_params(data_dir=data)

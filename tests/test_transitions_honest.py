@@ -1,9 +1,9 @@
 """The simulated world stays honest (issue 5): with half the magnet force the +90 crossing must fail.
 
 The +90 transition hangs the whole robot from the front magnet on the wall while the hind foot swings up
-(SISN0 s12); at 130 N the peel capacity (~130 N x 45 mm) is below the robot's moment about the foot.
-Issue 5 asks for the failure to be reported as a fall. Today it is reported as a servo Overload fault:
-the peeled robot dangles with a foot still touching the pipe until a joint trips (strict xfail below).
+(SISN0 s18..s22, sisn0.toml). At nominal force (260 N, x0.9..1.1) that foot holds the robot's moment with
+the hind sole 0.34 m from the wall; at 130 N it slides and peels while the hind foot swings, the robot
+falls off the pipe, and the trial is reported as a fall ("peeled off in state sisn0.sN").
 """
 
 from __future__ import annotations
@@ -43,6 +43,12 @@ def test_half_magnet_force_loses_the_wall(half_force: dict[str, Any]) -> None:
     assert half_force["min_attached_feet"] == 0  # the front magnet peeled off the wall
 
 
-@pytest.mark.xfail(strict=True, reason="reported as a servo Overload fault while the peeled robot dangles")
 def test_half_magnet_force_is_reported_as_a_fall(half_force: dict[str, Any]) -> None:
     assert half_force["outcome"] == "fell"
+
+
+def test_the_half_force_fall_is_a_peel_in_the_sisn0_hind_swing(half_force: dict[str, Any]) -> None:
+    failure = str(half_force["failure"])
+    assert failure.startswith("peeled off in state sisn0.s"), failure
+    state = int(failure.split("state sisn0.s")[1].split()[0])
+    assert 18 <= state <= 22  # hanging from the front foot: hind released (s18) until it lands (s22)

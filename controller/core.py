@@ -199,8 +199,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # M0/M5 swing the free foot sideways toward the pipe crown within each CPG cycle (phase u, 0 when
     # contracted, 1 when extended; M0 <= 0 and M5 >= 0 by their limits, so the direction picks the phase).
     # M3 gets the proportional balance term of sim.md (2), m3_gain * roll (0 = off).
+    # The AN integrates in OM 1 only, from 0 once MoSe's refractory time after a transition is over:
+    # integrating a SISN's roll saturated it, and crab steps on the stance a SISN had just placed peeled the
+    # hind foot off the 45-degree incline after SISN1 (exp2-pipeline seed 0 trials 5, 8, 9, narrow dead band).
     roll_db = deadband(roll, s.spn_roll_deadband_rad)
-    an = s.an_leak * state.an + s.an_gain * roll_db
+    an = s.an_leak * state.an + s.an_gain * roll_db if om == 1 and refractory == 0 else 0.0
     an = max(-s.an_limit_rad, min(s.an_limit_rad, an))
     u = 0.5 * (x1 + 1.0)
     yaw = -an * (1.0 - u) if an > 0.0 else an * u  # M0; M5 = -M0 keeps the front foot along the pipe

@@ -153,7 +153,8 @@ class ControllerSettings:
     # 0.003 rad (was 0.0175): with a 1 degree dead band the AN let the robot sit 1.5..4 degrees off the crown
     # on the 45-degree incline of exp2-pipeline (after SISN1's crossing), and SISN2's 180-degree turns there
     # doubled that into a hind foot landed yawed 2..3 degrees, which rocks on the pipe on three pads and
-    # peeled off in the second turn (issue 5). Within 0.3 degrees the AN holds the crown to ~0.3 degrees.
+    # peeled off in the second turn (issue 5). With 0.003 the AN holds the crown within ~0.5 degrees; it
+    # runs in OM 1 only, from 0 after MoSe's refractory time (controller/core.py).
     spn_roll_deadband_rad: float = field(
         default=0.003, metadata=_m("roll dead-band of the SPN roll neuron", "rad", min=0.0, max=0.2)
     )
@@ -204,7 +205,10 @@ class ControllerSettings:
     # with no tilt; 1.5 mm per step brings +-10 deg back under 5 deg in 38..78 s (10 of 10 trials).
     an_leak: float = field(default=0.995, metadata=_m("leak of the AN integrator neuron", min=0.0, max=1.0))
     an_gain: float = field(
-        default=0.002,  # was 0.0005: 4x with the narrow dead band, so a 1-degree roll still steers (above)
+        # 0.001 (was 0.0005) with the narrow dead band, so a 1-degree roll still steers (above); 0.002
+        # crabbed too hard on stances a SISN had just placed (exp2-pipeline seed 0: 2 of 10 fell after
+        # SISN1; none at 0.001)
+        default=0.001,
         metadata=_m(
             "AN integration gain per tick on filtered roll (+: step toward the crown)", min=-1.0, max=1.0
         ),

@@ -1,9 +1,9 @@
-"""The convex conditions of the paper's Experiment 2 pipeline (issue 5, SISN2), each on a short pipe of its own.
+"""The convex conditions of the paper's Experiment 2 pipeline (issue 5, SISN2), each on a pipe of its own.
 
-exp2-pipeline meets its -45 bevel coming off a 45-degree incline (the hind foot lands on a level pipe, where the
-second 180-degree turn has the whole body's roll moment on it) and then a -45 long-radius elbow (a falling arc a
-flat sole cannot seat on). The whole pipeline takes ~25 s of wall time per trial, so each condition runs here on
-a pipe built for the test (one trial through the daemon stack, ~5 s each).
+exp2-pipeline meets its -45 bevel coming off a 45-degree incline (the hind foot lands on a level pipe, where
+the second 180-degree turn has the whole body's roll moment on it) and then a -45 long-radius elbow (a falling
+arc a flat sole cannot seat on). The whole pipeline takes ~25 s of wall time per trial, so each condition runs
+here on a pipe built for the test (one trial through the daemon stack, ~3 s each).
 """
 
 from __future__ import annotations

@@ -86,8 +86,12 @@ def canonical_condition(name: str) -> str:
 # ------------------------------------------------------------------------------------------ features
 
 
-def lowpass_ir(raw_mm: NDArray[np.float64], *, gain: float, none_mm: float) -> NDArray[np.float64]:
-    """The controller's MoSe filter over raw IR columns (n, k): 0 -> none_mm, then lp += gain*(x - lp).
+def lowpass_ir(
+    raw_mm: NDArray[np.float64], *, gain: float, none_mm: float, hold_ticks: int = 0
+) -> NDArray[np.float64]:
+    """The controller's MoSe filter over raw IR columns (n, k): 0 -> none_mm, then lp += gain*(x - lp),
+    except that the first `hold_ticks` 0s in a row on a channel hold its value (the controller's
+    `mose_dropout_hold_ticks`).
 
     The filter starts at the first frame (as the controller does); a row without a frame (NaN: the board
     had not sent one) holds the filter and is NaN in the output, so it is dropped, never read as "nothing".
@@ -97,14 +101,22 @@ def lowpass_ir(raw_mm: NDArray[np.float64], *, gain: float, none_mm: float) -> N
     x = np.minimum(np.where(raw > 0.0, raw, none_mm), none_mm)
     out = np.full_like(x, np.nan)
     lp: NDArray[np.float64] | None = None
+    zeros = np.zeros(x.shape[1], dtype=np.int64)
     for t in np.flatnonzero(present).tolist():
-        lp = x[t].copy() if lp is None else lp + gain * (x[t] - lp)
+        zeros = np.where(raw[t] <= 0.0, zeros + 1, 0)
+        g = np.where((zeros > 0) & (zeros <= hold_ticks), 0.0, gain)
+        lp = x[t].copy() if lp is None else lp + g * (x[t] - lp)
         out[t] = lp
     return out
 
 
 def dropout_lift_mm(
-    raw_mm: NDArray[np.float64], *, gain: float, none_mm: float, max_dropout_share: float = 0.05
+    raw_mm: NDArray[np.float64],
+    *,
+    gain: float,
+    none_mm: float,
+    max_dropout_share: float = 0.05,
+    hold_ticks: int = 0,
 ) -> NDArray[np.float64]:
     """(n, k) how much IR dropouts lift the filtered value: lowpass_ir(raw) - lowpass_ir(raw with each
     dropout replaced by the channel's last reading).
@@ -126,7 +138,8 @@ def dropout_lift_mm(
                 last = v
             elif np.isfinite(v) and np.isfinite(last):
                 held[t, k] = last
-    lift = lowpass_ir(raw, gain=gain, none_mm=none_mm) - lowpass_ir(held, gain=gain, none_mm=none_mm)
+    lp = lowpass_ir(raw, gain=gain, none_mm=none_mm, hold_ticks=hold_ticks)
+    lift = lp - lowpass_ir(held, gain=gain, none_mm=none_mm, hold_ticks=hold_ticks)
     return np.where(np.isfinite(lift), lift, 0.0)
 
 
@@ -175,10 +188,20 @@ def features_and_tails(
     else:
         if raw is None:
             raise ValueError("recording has neither filtered MoSe trace columns nor sensor.ir0..2_mm")
-        x = lowpass_ir(raw, gain=settings.mose_ir_lp_gain, none_mm=settings.mose_none_mm)
+        x = lowpass_ir(
+            raw,
+            gain=settings.mose_ir_lp_gain,
+            none_mm=settings.mose_none_mm,
+            hold_ticks=settings.mose_dropout_hold_ticks,
+        )
     tail: NDArray[np.bool_] = np.zeros(len(x), dtype=bool)
     if raw is not None and math.isfinite(tail_mm):
-        lift = dropout_lift_mm(raw, gain=settings.mose_ir_lp_gain, none_mm=settings.mose_none_mm)
+        lift = dropout_lift_mm(
+            raw,
+            gain=settings.mose_ir_lp_gain,
+            none_mm=settings.mose_none_mm,
+            hold_ticks=settings.mose_dropout_hold_ticks,
+        )
         tail = np.asarray((lift > tail_mm).any(axis=1), dtype=bool)
     x, tail = x[skip_ticks:], tail[skip_ticks:]
     ok = np.isfinite(x).all(axis=1)

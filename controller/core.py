@@ -35,6 +35,7 @@ class State:
 
     primed: bool  # False until the first obs seeded the IR filters
     ir_lp: tuple[float, float, float]  # MoSe low-pass IR0..IR2 (mm, none -> mose_none_mm)
+    ir_zeros: tuple[int, int, int]  # raw 0s in a row on IR0..IR2 (mose_dropout_hold_ticks)
     om: int
     cand: int  # MoSe candidate OM (0 = none) and how many ticks it has held
     count: int
@@ -73,6 +74,7 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
     return State(
         primed=False,
         ir_lp=(none, none, none),
+        ir_zeros=(0, 0, 0),
         om=1,
         cand=0,
         count=0,
@@ -114,10 +116,14 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
 
     # ---------------------------------------------------------------- MoSe
     raw = [x if x > 0.0 else none for x in ir]
+    zeros = tuple(z + 1 if x <= 0.0 else 0 for x, z in zip(ir[:3], state.ir_zeros, strict=True))
     if state.primed:
+        # A dropout (a raw 0 after readings, up to mose_dropout_hold_ticks in a row) holds the filter.
         g = s.mose_ir_lp_gain
+        hold = s.mose_dropout_hold_ticks
         p0, p1, p2 = state.ir_lp
-        l0, l1, l2 = p0 + g * (raw[0] - p0), p1 + g * (raw[1] - p1), p2 + g * (raw[2] - p2)
+        g0, g1, g2 = (0.0 if 0 < z <= hold else g for z in zeros)
+        l0, l1, l2 = p0 + g0 * (raw[0] - p0), p1 + g1 * (raw[1] - p1), p2 + g2 * (raw[2] - p2)
         lp3 = state.lp3 + s.ipn_deriv_gain * (raw[3] - state.lp3)
         lp4 = state.lp4 + s.ipn_deriv_gain * (raw[4] - state.lp4)
     else:
@@ -310,6 +316,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     new = State(
         primed=True,
         ir_lp=(l0, l1, l2),
+        ir_zeros=(zeros[0], zeros[1], zeros[2]),
         om=om,
         cand=cand,
         count=count,

@@ -48,6 +48,14 @@ class ControllerSettings:
         default=400.0,
         metadata=_m("value a raw 0 ('nothing detected') takes before filtering", "mm", min=1.0, max=2000.0),
     )
+    # An isolated raw 0 among readings is a dropout, not "nothing": at gain 0.1 one 0 lifts a 30 mm reading
+    # by 37 mm and it stays above the old value + 2 mm for ~25 ticks, longer than the 15-tick persistence,
+    # so a +45 bevel's IR2 could read like a flange's (issue 7: exp1-plus45 seed 0 trial 5 with the fitted
+    # windows). The filter holds its value over up to this many zeros in a row; more mean nothing is there.
+    mose_dropout_hold_ticks: int = field(
+        default=2,
+        metadata=_m("raw 0s in a row on IR0..IR2 the MoSe filter holds over", "ticks", min=0, max=30),
+    )
     mose_persist_ticks: int = field(
         default=15, metadata=_m("ticks a rule must hold before MoSe leaves OM 1", "ticks", min=1, max=600)
     )

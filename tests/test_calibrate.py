@@ -127,11 +127,21 @@ def test_dropout_tails_are_marked_but_a_channel_that_sees_nothing_is_not() -> No
     a = np.zeros(n, dtype=[(f"sensor.ir{i}_mm", "f8") for i in range(3)])
     for i in range(3):
         a[f"sensor.ir{i}_mm"] = raw[:, i]
-    x, tail = features_and_tails(a, settings=ControllerSettings(), skip_ticks=30)
+    unheld = ControllerSettings(mose_dropout_hold_ticks=0)  # as before the controller held over dropouts
+    x, tail = features_and_tails(a, settings=unheld, skip_ticks=30)
     assert len(x) == 50 and x[0, 1] == NONE  # IR1 saw nothing throughout: 400, no tail
     assert not tail[:20].any() and tail[20]  # row 20 = tick 50, the dropout
     assert x[20, 0] == pytest.approx(40.0 + 0.1 * (NONE - 40.0))
     assert tail[20:40].all() and not tail[-1]  # 36 mm decays under 2 mm within ~28 ticks
+
+
+def test_the_fit_filter_holds_over_dropouts_as_the_controller_does() -> None:
+    raw = np.full((40, 1), 40.0)
+    raw[10, 0] = 0.0  # an isolated dropout: held
+    raw[20:23, 0] = 0.0  # three in a row with a hold of 2: the third reads as nothing
+    out = lowpass_ir(raw, gain=0.1, none_mm=NONE, hold_ticks=2)
+    assert out[10, 0] == pytest.approx(40.0) and out[21, 0] == pytest.approx(40.0)
+    assert out[22, 0] == pytest.approx(40.0 + 0.1 * (NONE - 40.0))
 
 
 def test_calibrate_fits_without_the_dropout_tails_but_scores_them() -> None:

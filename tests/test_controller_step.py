@@ -183,6 +183,17 @@ def test_mose_treats_nothing_detected_as_out_of_range_not_as_near():
     assert set(_om_trace(p, [obs(ir=(0, 0, 28, 4, 4, 4, 4))] * 100)) == {1.0}
 
 
+def test_mose_holds_its_filter_over_an_isolated_ir_dropout_but_not_over_a_run_of_zeros():
+    seen = obs(ir=(60.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0))
+    gone = obs(ir=(0.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0))
+    hold = P.settings.mose_dropout_hold_ticks
+    assert hold >= 1
+    out = run([seen] * 50 + [gone] * hold + [seen] * 5 + [gone] * (hold + 1))
+    ir0 = [tr["mose.ir0_lp"] for _, _, tr in out]
+    assert max(ir0[49:55 + hold]) == pytest.approx(60.0, abs=1e-6)  # the dropout did not lift IR0
+    assert ir0[-1] > 60.0 + 0.5 * P.settings.mose_ir_lp_gain * (P.settings.mose_none_mm - 60.0)
+
+
 def test_mose_enters_obstacle_mode_and_sisn3_runs_to_completion_then_releases():
     out = run([obs(ir=FLANGE)] * 150 + [obs()] * 2000, params=P5)
     oms = [tr["mose.om"] for _, _, tr in out]

@@ -158,13 +158,15 @@ class ControllerSettings:
         ),
     )
     spn_roll_gain: float = field(default=0.2, metadata=_m("low-pass gain of IMU roll", min=0.001, max=1.0))
-    # 0.003 rad (was 0.0175): with a 1 degree dead band the AN let the robot sit 1.5..4 degrees off the crown
+    # 0.008 rad (was 0.0175): with a 1 degree dead band the AN let the robot sit 1.5..4 degrees off the crown
     # on the 45-degree incline of exp2-pipeline (after SISN1's crossing), and SISN2's 180-degree turns there
     # doubled that into a hind foot landed yawed 2..3 degrees, which rocks on the pipe on three pads and
-    # peeled off in the second turn (issue 5). With 0.003 the AN holds the crown within ~0.5 degrees; it
-    # runs in OM 1 only, from 0 after MoSe's refractory time (controller/core.py).
+    # peeled off in the second turn (issue 5). 0.003 held the crown closer but its crab steps left the feet
+    # yawed ~1 degree (SISN1 then landed the front foot on three pads; 2 of 10 fell after it, seed 1); with
+    # 0.008 exp2-pipeline crosses the flange, +45, -45 and the elbow 19/20 (seeds 0, 1). The AN runs in
+    # OM 1 only, from 0 after MoSe's refractory time (controller/core.py).
     spn_roll_deadband_rad: float = field(
-        default=0.003, metadata=_m("roll dead-band of the SPN roll neuron", "rad", min=0.0, max=0.2)
+        default=0.008, metadata=_m("roll dead-band of the SPN roll neuron", "rad", min=0.0, max=0.2)
     )
 
     # --- CPG (SO(2), neural.md 2.1 and 6.1)

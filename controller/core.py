@@ -56,6 +56,7 @@ class State:
     au: FloatArray  # (2, 60) AU+ / AU- of all five layers
     mn: FloatArray  # (6,) motor neurons M0..M5 (rad), the last command
     em: tuple[bool, bool]  # last magnet command (front, hind)
+    branch: bool = False  # the running SISN uses its sensed [branch] keyframes (latched when MoSe enabled it)
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -169,6 +170,13 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
             om, refractory = 1, s.mose_refractory_ticks
     entering = state.om == 1 and om != 1
+    # A SISN's sensed branch (sisnK.toml [branch], e.g. SISN0's overhang keyframes) is chosen once, from the
+    # filtered IR1 - IR0 on the tick MoSe enables it, and held until MoSe releases the SISN.
+    if entering:
+        k_om = om - 2
+        branch = params.aun.branch_sel[k_om] >= 0 and l1 - l0 <= params.aun.branch_ir1_minus_ir0_max_mm[k_om]
+    else:
+        branch = state.branch and om != 1
     leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
     start_rad = state.mn if leaving else state.start_rad
 
@@ -263,12 +271,15 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             np.maximum(np.asarray(obs.joint_rad, dtype=np.float64), params.joint_min), params.joint_max
         )
     sel = om - 2 if om >= 2 else 4
+    w_in, w_rs = params.aun_w_in[sel], params.aun_w_rs[sel]
+    if branch:  # the running SISN's sensed [branch] keyframes
+        w_in, w_rs = ap.w_in_branch[ap.branch_sel[sel]], ap.w_rs_branch[ap.branch_sel[sel]]
     z = np.concatenate((s_new, au_prev.ravel()))
-    ai_en = params.aun_w_in[sel] @ z
+    ai_en = w_in @ z
     n_units = ap.units.n
     bias = ap.en_inhibit * (np.minimum(ai_en[n_units:] + params.aun_en_base, 1.0) - 1.0)
     gain = params.aun_gain_base.copy()
-    gain[ap.au3_motor] = params.aun_w_rs[sel] @ au_prev[0, :18]
+    gain[ap.au3_motor] = w_rs @ au_prev[0, :18]
     mn_prev = state.mn.tolist()
     fbv = np.array([0.0, raw[3], raw[4], raw[5], raw[6], *mn_prev, 0.0 if om == 1 else 1.0])
     au_new = au_update(
@@ -337,5 +348,6 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         au=au_new,
         mn=q,
         em=em,
+        branch=branch,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)

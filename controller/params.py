@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -100,6 +100,13 @@ class AUNParams:
     au3_em: slice
     au4: slice
     modes: dict[str, AUMode]
+    # Optional sensed branch of a SISN (sisnK.toml [branch]): SISN k runs with the W_D / W_E^rs variant
+    # w_in_branch[branch_sel[k]] / w_rs_branch[...] when, on the tick MoSe enables it, the filtered IR1 - IR0
+    # is at most branch_ir1_minus_ir0_max_mm[k] (branch_sel -1 = no branch).
+    branch_sel: tuple[int, ...] = (-1, -1, -1, -1)
+    branch_ir1_minus_ir0_max_mm: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    w_in_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, 18)))
 
 
 @dataclass(frozen=True)
@@ -346,7 +353,7 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         if neurons != SISN_NEURONS[k]:
             raise f.err("neurons", f"the paper's SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
         m = neurons // 2
-        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", *(f"s{2 * i}" for i in range(m))}
+        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", "branch", *(f"s{2 * i}" for i in range(m))}
         f.no_extra(t, allowed, "")
         if om in oms:
             raise f.err("om", f"OM {om} already enables another SISN")
@@ -528,14 +535,36 @@ def _aun(
     # W_D / W_E^rs: the shared defaults (aun.toml), overridden per SISN by sisnK.toml [W_D] / [W_E_rs].
     shared_wd = _wd_table(f, f.table(f.get(f.data, "W_D", ""), "W_D"), "W_D", actions, adaptive, False)
     shared_rs = _rs_table(f, f.table(f.get(f.data, "W_E_rs", ""), "W_E_rs"), "W_E_rs", actions)
-    w_rs = np.zeros((N_SISN_SEL, 6, 18))
-    drives: list[dict[int, list[str]]] = [{}, {}, {}, {}]  # per SISN: action -> joints it drives
     eff_wd: list[dict[tuple[str, str], _Target]] = []
-    for sel, sf in enumerate(sisn_files):
+    # Variants: one per SISN (sel = k), then one per sensed [branch] (sel = N_SISN_SEL, ...), whose W_D /
+    # W_E_rs override that SISN's own tables on top (issue 5: SISN0's overhang keyframes).
+    _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
+    variants: list[_Tables] = []
+    branch_sel, branch_max = [-1, -1, -1, -1], [0.0, 0.0, 0.0, 0.0]
+    for kk, sf in enumerate(sisn_files):
         own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
         own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
-        wd = {**shared_wd, **own_wd}
-        rs = {**shared_rs, **own_rs}
+        variants.append((kk, kk, sf, {**shared_wd, **own_wd}, {**shared_rs, **own_rs}, own_rs))
+        if "branch" in sf.data:
+            br = sf.table(sf.data["branch"], "branch")
+            sf.no_extra(br, ("doc", "ir1_minus_ir0_max_mm", "W_D", "W_E_rs"), "branch")
+            key = "branch.ir1_minus_ir0_max_mm"
+            branch_max[kk] = sf.num(sf.get(br, "ir1_minus_ir0_max_mm", "branch"), key, -400.0, 400.0)
+            b_tbl = sf.table(br.get("W_D", {}), "branch.W_D")
+            b_wd = _wd_table(sf, b_tbl, "branch.W_D", actions, adaptive, True)
+            b_rs = _rs_table(sf, sf.table(br.get("W_E_rs", {}), "branch.W_E_rs"), "branch.W_E_rs", actions)
+            wd_b, rs_b = {**shared_wd, **own_wd, **b_wd}, {**shared_rs, **own_rs, **b_rs}
+            variants.append((-1, kk, sf, wd_b, rs_b, {**own_rs, **b_rs}))
+    n_sel = N_SISN_SEL + sum(1 for v in variants if v[0] < 0)
+    w_in = np.concatenate((w_in, np.repeat(base[None], n_sel - N_SISN_SEL, axis=0)))
+    w_rs = np.zeros((n_sel, 6, 18))
+    drives: list[dict[int, list[str]]] = [{} for _ in range(n_sel)]  # per variant: action -> joints it drives
+    extra = N_SISN_SEL
+    for sel_k, owner_k, sf, wd, rs, own_rs in variants:
+        sel = sel_k
+        if sel < 0:
+            sel, extra = extra, extra + 1
+            branch_sel[owner_k] = sel
         eff_wd.append(wd)
         for (a, unit), tgt in wd.items():
             j = actions.index(a)
@@ -576,20 +605,27 @@ def _aun(
             raise rfile.err(rkey, f"a rate without a target (W_D.{a}.{unit} missing)")
     # Within one state, no two actions may drive the same joint: W_D would add their targets.
     for st_i, act_idx in enumerate(sisn.actions):
-        sel = int(sisn.owner[st_i])
-        seen: dict[str, str] = {}
-        for ai in act_idx:
-            for unit in drives[sel].get(ai, []):
-                if unit in seen:
-                    state = sisn.state_names[st_i].split(":")[0].split(".")[1]
-                    fname = sisn_files[sel].name
-                    raise WeightsError(
-                        f"{fname}: {state}.actions: {seen[unit]} and {actions[ai]} both drive {unit} "
-                        f'(W_D adds their targets); set one of them "off" in {fname} [W_D]'
-                    )
-                seen[unit] = actions[ai]
+        owner = int(sisn.owner[st_i])
+        for sel in (owner, branch_sel[owner]):
+            if sel < 0:
+                continue
+            seen: dict[str, str] = {}
+            for ai in act_idx:
+                for unit in drives[sel].get(ai, []):
+                    if unit in seen:
+                        state = sisn.state_names[st_i].split(":")[0].split(".")[1]
+                        fname = sisn_files[owner].name
+                        where = "[W_D]" if sel == owner else "[branch.W_D]"
+                        raise WeightsError(
+                            f"{fname}: {state}.actions: {seen[unit]} and {actions[ai]} both drive {unit} "
+                            f'(W_D adds their targets); set one of them "off" in {fname} {where}'
+                        )
+                    seen[unit] = actions[ai]
     w_in[4] = w_in[0]
     w_rs[4] = w_rs[0]
+    # The branch variants live in their own arrays (w_in / w_rs keep one entry per SISN plus LoCo's).
+    w_in, w_in_branch = w_in[:N_SISN_SEL], w_in[N_SISN_SEL:]
+    w_rs, w_rs_branch = w_rs[:N_SISN_SEL], w_rs[N_SISN_SEL:]
     return AUNParams(
         units=units,
         layer_start=starts,
@@ -604,6 +640,10 @@ def _aun(
         au3_em=slice(s3 + 6, s3 + 8),
         au4=slice(s4, s4 + 8),
         modes=modes,
+        branch_sel=tuple(s - N_SISN_SEL if s >= 0 else -1 for s in branch_sel),
+        branch_ir1_minus_ir0_max_mm=tuple(branch_max),
+        w_in_branch=w_in_branch,
+        w_rs_branch=w_rs_branch,
     )
 
 

@@ -2,17 +2,23 @@
 
 exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
-MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b). exp1-plus135 (an overhang) is not
-crossed yet: its test is a strict xfail that names the gap.
+MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b). A 100-degree overhang (a scenario
+written into tmp_path, not shipped): SISN0 runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not
+crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
+OM 2 starts).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import re
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
+import controller as c
 from avisd.config import Config
 from avisd.simrun import SimOptions, run_trials, sim_config
 from tests.conftest import run
@@ -86,8 +92,71 @@ def test_the_plus90_crossing_is_no_slower_than_the_papers_87_s(plus90: dict[str,
     assert t["distance_mm"] > 500.0  # the rear foot ends on the wall, not stepped in place
 
 
+def _om2_start(ir1_mm: float) -> c.State:
+    """Feed MoSe an OM 2 reading (IR0 40 mm, IR1 as given) in double support until OM 2 starts."""
+    p = c.load_params()
+    st = c.initial_state(p, np.array(p.joint_home))
+    o = c.Obs(
+        ir_mm=np.array([40.0, ir1_mm, 35.0, 4.0, 4.0, 4.0, 4.0]),
+        steel=np.array([1.0, 1.0]),
+        roll_rad=0.0,
+        joint_rad=np.array(p.joint_home),
+        magnet_on=(True, True),
+    )
+    for _ in range(p.settings.mose_persist_ticks + 5):
+        st, _, _ = c.step(p, st, o)
+        if st.om == 2:
+            return st
+    raise AssertionError("OM 2 did not start")
+
+
+def test_sisn0_runs_its_wall_keyframes_when_ir1_reads_a_wall() -> None:
+    assert not _om2_start(ir1_mm=62.0).branch  # IR1 - IR0 = 22 mm: a +90 wall reads 20..25
+
+
+def test_sisn0_runs_its_overhang_branch_when_ir1_reads_a_wall_leaning_back() -> None:
+    assert _om2_start(ir1_mm=48.0).branch  # IR1 - IR0 = 8 mm: a +100 overhang reads 7..10
+
+
+def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path: Path) -> None:
+    data = Path(c.__file__).parent / "data"
+    for f in data.glob("*.toml"):
+        (tmp_path / f.name).write_text(f.read_text())
+    text = (tmp_path / "sisn0.toml").read_text()
+    (tmp_path / "sisn0.toml").write_text(text[: text.index("\n[branch]\n")] + "\n")
+    shipped, plain = c.load_params(), c.load_params(data_dir=tmp_path)
+    assert plain.aun.branch_sel == (-1, -1, -1, -1)
+    assert np.array_equal(plain.aun_w_in, shipped.aun_w_in)
+    assert np.array_equal(plain.aun_w_rs, shipped.aun_w_rs)
+
+
+@pytest.fixture(scope="module")
+def plus100(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    import hal.sim.scenarios as shipped_scenarios
+    from hal.sim import load_scenario
+
+    shipped = Path(shipped_scenarios.__file__).parent / "exp1-plus90.toml"
+    text = re.sub(r"bend_deg = 90\.0", "bend_deg = 100.0", shipped.read_text())
+    path = tmp_path_factory.mktemp("plus100") / "plus100.toml"
+    path.write_text(text.replace('name = "exp1-plus90"', 'name = "plus100"'))
+    opts = SimOptions(scenario=load_scenario(path), scenario_name="plus100", trials=1, seed=0)
+    return dict(run(run_trials(sim_config(Config()), opts))["trials"][0])
+
+
+def test_the_robot_climbs_onto_a_100_degree_overhang_and_reaches_the_goal(plus100: dict[str, Any]) -> None:
+    assert plus100["success"], plus100["failure"]
+
+
+def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str, Any]) -> None:
+    assert [(t["om"], t["success"]) for t in plus100["transitions"]] == [(2, True)]
+    assert plus100["min_attached_feet"] >= 1
+    assert plus100["interlock_refusals"] == 0
+
+
 @pytest.mark.xfail(
-    strict=True, reason="SISN0's keyframes assume a wall: the toe-down reach hits a 135 deg overhang"
+    strict=True,
+    reason="no front-foot seat on a 135 deg overhang within reach of where OM 2 starts (the only seat needs "
+    "the hind 0.82 m from the corner, OM 2 starts at 0.47 m): SISN0's branch faults in its lift (DEV 7c)",
 )
 def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal() -> None:
     trial = _one_trial("exp1-plus135")

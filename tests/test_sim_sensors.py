@@ -154,3 +154,16 @@ def test_down_ir_reads_the_analytic_distance_to_a_convex_elbow(hind_mm: float) -
     hit = o + u * d
     assert hit[0] > arc_start_x  # the ray really lands on the elbow, not on the straight before it
     assert world.sensor_frame(received_s=0.0).ir_mm[2] == pytest.approx(u * 1000.0, abs=2.0)
+
+
+def test_the_inductive_sensor_reports_steel_only_where_the_world_counts_the_foot_attached() -> None:
+    # The interlock takes IND as "attached": a sensor that switches farther out than the magnet holds would
+    # let the controller release the other foot while this one is not attached.
+    s = SimSettings()
+    assert s.inductive_range_mm <= s.attach_gap_mm
+    force_n = (
+        s.magnet_force_n
+        * ((s.magnet_full_gap_mm + s.magnet_gap_scale_mm) / (s.inductive_range_mm + s.magnet_gap_scale_mm))
+        ** 2
+    )
+    assert force_n > 4.5 * 9.81  # it still carries the robot's weight at the switching gap

@@ -227,8 +227,13 @@ class SimSettings:
     ir_dropout: float = field(
         default=0.005, metadata=_m("probability that one IR reading is 0", min=0.0, max=1.0)
     )
+    # The interlock and the controller take "steel under the sole" (IND) as "attached". That is only true
+    # if the sensor switches within the gap at which the magnet still holds: at 6 mm (50 N here) LoCo
+    # released a foot while the other sat 4.5 mm off the pipe, and for 1-2 ticks no foot was attached
+    # (exp2-pipeline seed 1, 2 of 10 trials). So the sensor switches at attach_gap_mm (88 N), as a 4 mm
+    # inductive sensor (e.g. LJ12A3-4) mounted flush with the magnet face would; see README "Wiring".
     inductive_range_mm: float = field(
-        default=6.0,
+        default=4.0,
         metadata=_m(
             "inductive sensor reports steel within this air gap under the sole centre",
             "mm",

@@ -71,11 +71,13 @@ class ControllerSettings:
     # beyond the wall reach. A wall reads IR1 ~ 1.41 x IR0 (28..85 mm here); a flange close ahead reads
     # IR1 below IR0 (seen in the daemon run: IR0 43, IR1 17 mm), which the IR1 floor keeps out; the IR0
     # floor keeps out a flange's rim seen from very near (with OM 5 moved nearer, OM 2 fired on a flange
-    # without it). exp1-plus90 behaves the same with floor 0 or 20.
+    # without it). exp1-plus90 behaves the same with floor 0 or 20. IR1 ceiling 100 (was 120): a +60 bevel
+    # reads IR1 116..119 mm at IR0 ~29 mm once LoCo stands at its corner, and fired OM 2 (SISN0, the wall
+    # sequence); a +90 wall reads IR1 ~80 at the OM 2 trigger (IR0 ~57) and IR1 < ~105 while IR0 < 75.
     om2_ir0_min_mm: float = _win("OM 2 rule: filtered IR0 lower bound", 20.0)
     om2_ir0_max_mm: float = _win("OM 2 rule: filtered IR0 upper bound", 60.0)
     om2_ir1_min_mm: float = _win("OM 2 rule: filtered IR1 lower bound", 28.0)
-    om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 120.0)
+    om2_ir1_max_mm: float = _win("OM 2 rule: filtered IR1 upper bound", 100.0)
     om2_ir2_min_mm: float = _win("OM 2 rule: filtered IR2 lower bound", 0.0)
     om2_ir2_max_mm: float = _win("OM 2 rule: filtered IR2 upper bound", 400.0)
     # OM 3: SISN1, 0..90 deg (IR0 and IR2 cues). Sim sweep (front foot placed, noise-free): approaching a
@@ -83,9 +85,11 @@ class ControllerSettings:
     # pipe); approaching a flange IR2 stays at 31.9 mm until IR0 < ~21 mm. IR1 sees neither. So OM 3 is
     # "IR2 below 30.5 mm while IR0 sees something within 75 mm"; no IR0 lower bound, because the front
     # swing lifts IR2 and resets MoSe's persistence, and LoCo may stop a stride nearer (SISN1 slides back).
+    # IR1 floor 105 (was 380, "IR1 sees nothing"): a steep bevel (+60) is in IR1's range (116..170 mm while
+    # IR2 drops below 30.5), and stays above the +90 wall's IR1 (< ~105 while IR0 < 75), so +60 is OM 3.
     om3_ir0_min_mm: float = _win("OM 3 rule: filtered IR0 lower bound", 0.0)
     om3_ir0_max_mm: float = _win("OM 3 rule: filtered IR0 upper bound", 75.0)
-    om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 380.0)
+    om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 105.0)
     om3_ir1_max_mm: float = _win("OM 3 rule: filtered IR1 upper bound", 400.0)
     om3_ir2_min_mm: float = _win("OM 3 rule: filtered IR2 lower bound", 0.0)
     om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 30.5)

@@ -120,10 +120,11 @@ def test_sisn0_runs_its_overhang_branch_when_ir1_reads_a_wall_leaning_back() -> 
 
 def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path: Path) -> None:
     data = Path(c.__file__).parent / "data"
-    for f in data.glob("*.toml"):
-        (tmp_path / f.name).write_text(f.read_text())
-    text = (tmp_path / "sisn0.toml").read_text()
-    (tmp_path / "sisn0.toml").write_text(text[: text.index("\n[branch]\n")] + "\n")
+    for f in data.glob("*.toml"):  # every SISN with a [branch] table (sisn0, sisn1) loses it
+        text = f.read_text()
+        if "\n[branch]\n" in text:
+            text = text[: text.index("\n[branch]\n")] + "\n"
+        (tmp_path / f.name).write_text(text)
     shipped, plain = c.load_params(), c.load_params(data_dir=tmp_path)
     assert plain.aun.branch_sel == (-1, -1, -1, -1)
     assert np.array_equal(plain.aun_w_in, shipped.aun_w_in)
@@ -151,6 +152,20 @@ def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str,
     assert [(t["om"], t["success"]) for t in plus100["transitions"]] == [(2, True)]
     assert plus100["min_attached_feet"] >= 1
     assert plus100["interlock_refusals"] == 0
+
+
+def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it(tmp_path: Path) -> None:
+    import hal.sim.scenarios as shipped_scenarios
+    from hal.sim import load_scenario
+
+    shipped = Path(shipped_scenarios.__file__).parent / "exp1-plus45.toml"
+    text = re.sub(r"bend_deg = 45\.0", "bend_deg = 60.0", shipped.read_text())
+    path = tmp_path / "plus60.toml"
+    path.write_text(text.replace('name = "exp1-plus45"', 'name = "plus60"'))
+    opts = SimOptions(scenario=load_scenario(path), scenario_name="plus60", trials=1, seed=0)
+    trial = dict(run(run_trials(sim_config(Config()), opts))["trials"][0])
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(3, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
 
 
 @pytest.mark.xfail(

@@ -190,7 +190,7 @@ def test_mose_holds_its_filter_over_an_isolated_ir_dropout_but_not_over_a_run_of
     assert hold >= 1
     out = run([seen] * 50 + [gone] * hold + [seen] * 5 + [gone] * (hold + 1))
     ir0 = [tr["mose.ir0_lp"] for _, _, tr in out]
-    assert max(ir0[49:55 + hold]) == pytest.approx(60.0, abs=1e-6)  # the dropout did not lift IR0
+    assert max(ir0[49 : 55 + hold]) == pytest.approx(60.0, abs=1e-6)  # the dropout did not lift IR0
     assert ir0[-1] > 60.0 + 0.5 * P.settings.mose_ir_lp_gain * (P.settings.mose_none_mm - 60.0)
 
 

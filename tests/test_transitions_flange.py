@@ -7,20 +7,14 @@ from typing import Any
 
 import pytest
 
-from avisd.config import Config
-from avisd.simrun import SimOptions, run_trials, sim_config
-from tests.conftest import run
+from tests.sim_trials import one_trial
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
 
 @pytest.fixture(scope="module")
 def trial() -> dict[str, Any]:
-    from hal.sim import load_scenario
-
-    opts = SimOptions(scenario=load_scenario("exp1-flange"), scenario_name="exp1-flange", trials=1, seed=0)
-    result = run(run_trials(sim_config(Config()), opts))
-    return dict(result["trials"][0])
+    return one_trial("exp1-flange")
 
 
 def test_the_robot_crosses_the_flange_and_reaches_the_goal(trial: dict[str, Any]) -> None:

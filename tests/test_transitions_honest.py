@@ -15,23 +15,19 @@ from typing import Any
 import pytest
 
 from avisd.config import Config
-from avisd.simrun import SimOptions, run_trials, sim_config
-from tests.conftest import run
+from avisd.simrun import sim_config
+from tests.sim_trials import one_trial
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
 
 @pytest.fixture(scope="module")
 def half_force() -> dict[str, Any]:
-    from hal.sim import load_scenario
-
     cfg = sim_config(Config())
     cfg = dataclasses.replace(
         cfg, sim=dataclasses.replace(cfg.sim, magnet_force_n=cfg.sim.magnet_force_n / 2)
     )
-    opts = SimOptions(scenario=load_scenario("exp1-plus90"), scenario_name="exp1-plus90", trials=1, seed=0)
-    result = run(run_trials(cfg, opts))
-    return dict(result["trials"][0])
+    return one_trial("exp1-plus90", config=cfg)
 
 
 def test_half_magnet_force_fails_the_plus90_crossing(half_force: dict[str, Any]) -> None:

@@ -14,9 +14,7 @@ from typing import Any
 
 import pytest
 
-from avisd.config import Config
-from avisd.simrun import SimOptions, run_trials, sim_config
-from tests.conftest import run
+from tests.sim_trials import one_trial
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
@@ -69,11 +67,8 @@ bend_radius_mm = 229.0
 
 
 def _trial(path: Path, text: str) -> dict[str, Any]:
-    from hal.sim import load_scenario
-
     path.write_text(text)
-    opts = SimOptions(scenario=load_scenario(path), scenario_name=path.stem, trials=1, seed=0)
-    return dict(run(run_trials(sim_config(Config()), opts))["trials"][0])
+    return one_trial(path)
 
 
 @pytest.fixture(scope="module")

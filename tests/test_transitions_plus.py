@@ -11,7 +11,6 @@ OM 2 starts).
 from __future__ import annotations
 
 import importlib.util
-import re
 from pathlib import Path
 from typing import Any
 
@@ -19,20 +18,14 @@ import numpy as np
 import pytest
 
 import controller as c
-from avisd.config import Config
-from avisd.simrun import SimOptions, run_trials, sim_config
-from tests.conftest import run
+from tests.sim_trials import bend_variant, one_trial
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
 
 @pytest.fixture(scope="module")
 def plus45() -> dict[str, Any]:
-    from hal.sim import load_scenario
-
-    opts = SimOptions(scenario=load_scenario("exp1-plus45"), scenario_name="exp1-plus45", trials=1, seed=0)
-    result = run(run_trials(sim_config(Config()), opts))
-    return dict(result["trials"][0])
+    return one_trial("exp1-plus45")
 
 
 def test_the_robot_climbs_onto_the_45_degree_pipe_and_reaches_the_goal(plus45: dict[str, Any]) -> None:
@@ -57,17 +50,9 @@ def test_the_plus45_crossing_is_no_slower_than_the_papers_87_s(plus45: dict[str,
     assert t["distance_mm"] > 300.0  # the rear foot ends on the rising pipe, not stepped in place
 
 
-def _one_trial(name: str) -> dict[str, Any]:
-    from hal.sim import load_scenario
-
-    opts = SimOptions(scenario=load_scenario(name), scenario_name=name, trials=1, seed=0)
-    result = run(run_trials(sim_config(Config()), opts))
-    return dict(result["trials"][0])
-
-
 @pytest.fixture(scope="module")
 def plus90() -> dict[str, Any]:
-    return _one_trial("exp1-plus90")
+    return one_trial("exp1-plus90")
 
 
 def test_the_robot_climbs_onto_the_90_degree_wall_and_reaches_the_goal(plus90: dict[str, Any]) -> None:
@@ -133,15 +118,7 @@ def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path:
 
 @pytest.fixture(scope="module")
 def plus100(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    import hal.sim.scenarios as shipped_scenarios
-    from hal.sim import load_scenario
-
-    shipped = Path(shipped_scenarios.__file__).parent / "exp1-plus90.toml"
-    text = re.sub(r"bend_deg = 90\.0", "bend_deg = 100.0", shipped.read_text())
-    path = tmp_path_factory.mktemp("plus100") / "plus100.toml"
-    path.write_text(text.replace('name = "exp1-plus90"', 'name = "plus100"'))
-    opts = SimOptions(scenario=load_scenario(path), scenario_name="plus100", trials=1, seed=0)
-    return dict(run(run_trials(sim_config(Config()), opts))["trials"][0])
+    return one_trial(bend_variant("exp1-plus90", 100.0, tmp_path_factory.mktemp("plus100"), "plus100"))
 
 
 def test_the_robot_climbs_onto_a_100_degree_overhang_and_reaches_the_goal(plus100: dict[str, Any]) -> None:
@@ -155,15 +132,7 @@ def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str,
 
 
 def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it(tmp_path: Path) -> None:
-    import hal.sim.scenarios as shipped_scenarios
-    from hal.sim import load_scenario
-
-    shipped = Path(shipped_scenarios.__file__).parent / "exp1-plus45.toml"
-    text = re.sub(r"bend_deg = 45\.0", "bend_deg = 60.0", shipped.read_text())
-    path = tmp_path / "plus60.toml"
-    path.write_text(text.replace('name = "exp1-plus45"', 'name = "plus60"'))
-    opts = SimOptions(scenario=load_scenario(path), scenario_name="plus60", trials=1, seed=0)
-    trial = dict(run(run_trials(sim_config(Config()), opts))["trials"][0])
+    trial = one_trial(bend_variant("exp1-plus45", 60.0, tmp_path, "plus60"))
     assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(3, True)], trial["failure"]
     assert trial["success"], trial["failure"]
 
@@ -174,5 +143,5 @@ def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it(tmp_path: Path) -> None:
     "the hind 0.82 m from the corner, OM 2 starts at 0.47 m): SISN0's branch faults in its lift (DEV 7c)",
 )
 def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal() -> None:
-    trial = _one_trial("exp1-plus135")
+    trial = one_trial("exp1-plus135")
     assert trial["success"], trial["failure"]

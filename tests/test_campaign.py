@@ -166,8 +166,15 @@ def test_each_persistent_fault_latches_fault_holds_and_is_reported_once(kind):
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", campaign.TRANSIENT)
 def test_each_transient_fault_is_absorbed_without_fault(kind):
-    report = asyncio.run(campaign.run_campaign(1, seed=12, ticks=50, kinds=(kind,)))
-    (r,) = report.results
+    # A host stall (this VM pauses for up to ~200 ms: the emulator's own thread starved past max_frame_age_s)
+    # makes a stale-frame FAULT that is the machine's, not the fault's: such a run is repeated, and the
+    # assertion holds for the first run without one.
+    for _attempt in range(3):
+        report = asyncio.run(campaign.run_campaign(1, seed=12, ticks=50, kinds=(kind,)))
+        (r,) = report.results
+        if r.host_stalls == 0:
+            break
+    assert r.host_stalls == 0, f"every attempt saw a host stall: {campaign.format_report(report)}"
     assert r.fault_tick is None and r.violations == [], campaign.format_report(report)
 
 

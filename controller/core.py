@@ -133,9 +133,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     om = state.om
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
     both_hold = front_holds and hind_holds
-    if om == 1 and armed == 4:
-        # OM 4 armed (its rule held while a foot swung): LoCo stops advancing (SP 0, below) and OM 4 starts in
-        # the first double support, before the next step can put the front foot onto a falling elbow's arc.
+    if om == 1 and armed in (2, 4):
+        # OM 2 or OM 4 armed (its rule held while a foot swung): LoCo stops advancing (SP 0, below) and the OM
+        # starts in the first double support, before the next step can put the front foot onto a falling
+        # elbow's arc (OM 4) or into a +135 wedge (OM 2).
         if both_hold:
             om, armed, count = armed, 0, 0
     elif om == 1 and armed:
@@ -163,7 +164,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             armed, cand, count = cand, 0, 0
         elif held and both_hold:
             om, cand, count = cand, 0, 0
-        elif held and cand == 4 and s.mose_arm_om4:
+        elif held and ((cand == 4 and s.mose_arm_om4) or (cand == 2 and s.mose_arm_om2)):
             armed, cand, count = cand, 0, 0
     else:
         r0, r1 = sp.release_idx[sp.om.index(om)]
@@ -185,7 +186,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # falls inside every MoSe window), 0 while a SISN works.
     sp_target = (s.sp_near if l0 < s.mose_near_mm else s.sp_crawl) if om == 1 else 0.0
     if armed:
-        sp_target = 0.0 if armed == 4 else -s.sp_near
+        sp_target = -s.sp_near if armed == 5 else 0.0
     speed = state.speed + s.spn_speed_gain * (sp_target - state.speed)
     roll = state.roll + s.spn_roll_gain * (obs.roll_rad - state.roll)
     # Back to LoCo: the CPG restarts where start-up starts it (o = (amp, 0), the double-support window), so

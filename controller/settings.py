@@ -15,7 +15,8 @@ Rules:
   stance falls inside every window) and an OM 5 arm latch (OM 5 matched nearer than mose_backoff_mm:
   armed at once, double support or not; LoCo backs off at SP = -sp_near until IR0 has read
   mose_backoff_mm for the persistence time, then OM 5 starts in double support); with mose_arm_om4 an
-  OM 4 rule that held outside double support arms OM 4 the same way, LoCo stopping (SP = 0) instead. The
+  OM 4 rule that held outside double support arms OM 4 the same way, LoCo stopping (SP = 0) instead
+  (mose_arm_om2 does the same for OM 2). The
   defaults are fitted in the MuJoCo world (issue 5); refit them from recordings of the real robot
   (`avisd calibrate`) before trusting OM 2..5 there.
 - Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
@@ -150,6 +151,15 @@ class ControllerSettings:
     mose_arm_om4: bool = field(
         default=True,
         metadata=_m("OM 4 rule held outside double support: stop LoCo and start OM 4 in the next one"),
+    )
+    # The same latch for OM 2 (issue 5, session 3): approaching a +135 wedge, the front foot's swing moves
+    # the obstacle module, so the filtered IR1 left the OM 2 window between the double supports after the
+    # rule had held for 24 ticks mid-swing (exp1-plus135 seed 0 trial 5); LoCo crawled on into the wedge,
+    # where IR1 reads below the window's floor, jammed M2/M4 at stall and pried the front foot 4.1 mm off
+    # the pipe while the hind swung (a tick with no foot attached, then M2 Overload). Armed, LoCo stops.
+    mose_arm_om2: bool = field(
+        default=True,
+        metadata=_m("OM 2 rule held outside double support: stop LoCo and start OM 2 in the next one"),
     )
     mose_near_mm: float = field(
         default=110.0,

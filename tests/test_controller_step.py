@@ -165,6 +165,29 @@ def test_obstacle_mode_starts_only_after_ir0_read_the_back_off_distance_for_the_
     assert set(oms) == {1.0}
 
 
+@pytest.mark.parametrize("arm", [True, False])
+def test_an_om2_rule_seen_only_mid_swing_arms_om2_and_stops_loco(arm):
+    # A wall ahead (IR1 ~ 1.41 x IR0) seen only while a foot swings, then a wedge read below the IR1 floor
+    # (the +135 approach of exp1-plus135 seed 0 trial 5): armed, LoCo stops and OM 2 starts in the next
+    # double support; without the latch MoSe never leaves crawling.
+    p = c.load_params(c.ControllerSettings(mose_ir_lp_gain=1.0, mose_arm_om2=arm))
+    clear = [s[1].magnet_on for s in run([obs()] * 200, params=p)]
+    k0 = next(k for k in range(1, 200) if clear[k] != (True, True) and clear[k - 1] == (True, True))
+    k1 = next(k for k in range(k0, 200) if clear[k] == (True, True))
+    n = p.settings.mose_persist_ticks + 2
+    assert k1 - k0 > n + 2, "the test needs a swing longer than the persistence time"
+    wall = obs(ir=(50.0, 70.0, 32.0, 4.0, 4.0, 4.0, 4.0))
+    wedge = obs(ir=(45.0, 20.0, 32.0, 4.0, 4.0, 4.0, 4.0))
+    out = run([obs()] * (k0 + 1) + [wall] * n + [wedge] * 300, params=p)
+    oms = [tr["mose.om"] for _, _, tr in out]
+    if arm:
+        k = oms.index(2.0)
+        assert k >= k1 and out[k - 1][1].magnet_on == (True, True)
+        assert abs(out[k - 1][2]["loco.spn.speed"]) < 0.5 * p.settings.sp_crawl  # LoCo stopped meanwhile
+    else:
+        assert set(oms) == {1.0}
+
+
 def test_a_plus45_bevel_cue_picks_sisn1_not_the_flange_rule():
     bevel = obs(ir=(35.0, 0.0, 20.0, 4.0, 4.0, 4.0, 4.0))  # IR2 below the pipe reading: the rising pipe
     oms = _om_trace(P, [bevel] * 200)

@@ -57,6 +57,7 @@ class State:
     mn: FloatArray  # (6,) motor neurons M0..M5 (rad), the last command
     em: tuple[bool, bool]  # last magnet command (front, hind)
     branch: bool = False  # the running SISN uses its sensed [branch] keyframes (latched when MoSe enabled it)
+    twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -180,6 +181,14 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         branch = state.branch and om != 1
     leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
     start_rad = state.mn if leaving else state.start_rad
+    # Back to LoCo, M3 keeps the twist the transition's last pose left between the two seated feet (its last
+    # state adopts the measured pose), up to loco_keep_twist_max_rad, instead of blending it to home: on a
+    # wall, a front foot that seated yawed 1 deg twisted M3 by 0.01 rad, and untwisting it while the first
+    # step swung the hind foot landed that foot 5 mm across the crown from the front, on its edge, and it
+    # peeled at the next front release (exp1-plus90 seed 0 trial 9). The twist stays until the next
+    # transition: each step then lands the free foot in the relative pose both feet were seated in.
+    tw_max = s.loco_keep_twist_max_rad
+    twist = max(-tw_max, min(tw_max, float(state.mn[3]) - float(lp.home[3]))) if leaving else state.twist
 
     # ---------------------------------------------------------------- LoCo
     # SPN speed target: sp_crawl, or sp_near while MoSe sees something ahead (shorter steps, so a stance
@@ -295,7 +304,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     if om == 1:
         b = blend
         st = start_rad.tolist()
-        loco_q = (home[0] + yaw, m1, m2, home[3] + m3, m4, home[5] - yaw)
+        loco_q = (home[0] + yaw, m1, m2, home[3] + twist + m3, m4, home[5] - yaw)
         q = np.array([(1.0 - b) * st[i] + b * loco_q[i] for i in range(6)])
         f_req, h_req = magnets(x2, s.em_overlap)
     else:
@@ -350,5 +359,6 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         mn=q,
         em=em,
         branch=branch,
+        twist=twist,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)

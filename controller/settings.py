@@ -276,6 +276,21 @@ class ControllerSettings:
         default=60,
         metadata=_m("ticks to blend from the adopted pose into the LoCo posture", "ticks", min=1, max=3000),
     )
+    # After a transition the blend leaves M3 where the transition's last (adopted, measured) pose had it, up
+    # to this far from home: that twist is how the pipe seated the two feet relative to each other, and the
+    # first step then lands the free foot seated the same way. Untwisting it during the first step swung the
+    # hind foot 5 mm across the crown of a vertical pipe, where it seated on its edge and peeled at the next
+    # front release (exp1-plus90 seed 0 trial 9: M3 0.0077 rad; 0.0001..0.011 in that scenario's trials).
+    # Kept until the next transition. 0 = blend M3 to home as at start-up (the start-up pose is never kept).
+    loco_keep_twist_max_rad: float = field(
+        default=0.05,
+        metadata=_m(
+            "after a transition LoCo keeps M3's offset from home in its last pose, up to this (0 = off)",
+            "rad",
+            min=0.0,
+            max=0.35,
+        ),
+    )
 
     # --- IPN input filters (neural.md 6.10)
     ipn_deriv_gain: float = field(

@@ -278,6 +278,28 @@ def test_returning_to_loco_blends_from_the_last_traco_pose():
     assert jump < 0.03
 
 
+@pytest.mark.parametrize(
+    ("offset_rad", "keep_max_rad", "kept_rad"),
+    [(0.01, 0.05, 0.01), (-0.2, 0.05, -0.05), (0.01, 0.0, 0.0)],
+)
+def test_back_in_loco_m3_keeps_the_twist_the_feet_were_seated_in(offset_rad, keep_max_rad, kept_rad):
+    p = c.load_params(c.ControllerSettings(mose_backoff_mm=0.0, loco_keep_twist_max_rad=keep_max_rad))
+    out = run([obs(ir=FLANGE)] * 150 + [obs()] * 2000, params=p)
+    oms = [tr["mose.om"] for _, _, tr in out]
+    back = oms.index(1.0, oms.index(5.0))
+    last = out[back - 1][0]  # the last TraCo state: its mn is the pose LoCo blends from
+    mn = last.mn.copy()
+    mn[3] = p.joint_home[3] + offset_rad
+    s = replace(last, mn=mn)
+    s.mn.setflags(write=False)
+    m3 = []
+    for _ in range(p.settings.start_blend_ticks + 300):
+        s, cmd, _ = c.step(p, s, obs())
+        m3.append(float(cmd.joint_goal_rad[3]))
+    # roll is 0 and the M3 roll term is off by default, so after the blend M3 is home plus the kept twist
+    assert np.allclose(m3[p.settings.start_blend_ticks :], p.joint_home[3] + kept_rad, atol=1e-9)
+
+
 _ir = st.sampled_from([0.0, 3.0, 30.0, 100.0, 140.0, 200.0, 300.0, 399.0])
 
 

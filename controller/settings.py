@@ -213,8 +213,11 @@ class ControllerSettings:
         default=0.0005,
         metadata=_m("touch-down neuron: press-down per tick while waiting for steel", "m", min=0.0, max=0.01),
     )
+    # 15 mm, not 30: in nominal runs the press never engages (0 mm on flange, -45, +90, straight), and on a
+    # 100-degree overhang a hind foot that landed without IND1 was pressed 20 mm, which pried the holding
+    # front foot off (bend-100 copy of exp1-plus90, seed 2 trial 1: a fall; at 15 mm it waits, held, stuck).
     touchdown_max_m: float = field(
-        default=0.03, metadata=_m("touch-down neuron limit", "m", min=0.0, max=0.1)
+        default=0.015, metadata=_m("touch-down neuron limit", "m", min=0.0, max=0.1)
     )
     touchdown_decay: float = field(
         default=0.9, metadata=_m("touch-down neuron decay per tick once the foot holds", min=0.0, max=1.0)

@@ -116,6 +116,12 @@ def test_crawling_waits_in_double_support_while_the_landed_foot_finds_no_steel()
     assert len({round(s.o1, 9) for s, _, _ in out[260:]}) == 1  # the CPG waits
 
 
+def test_the_touch_down_press_stops_at_its_limit_while_no_steel_is_found():
+    out = run([obs()] * 200 + [obs(steel=(1.0, 0.0))] * 300)
+    td = [abs(tr["loco.touchdown"]) for _, _, tr in out[200:]]
+    assert max(td) == pytest.approx(P.settings.touchdown_max_m)  # it presses, up to the limit and no further
+
+
 def test_crawling_mode_follows_the_cpg_and_alternates_the_feet():
     out = run([obs()] * 600)
     om = {tr["mose.om"] for _, _, tr in out}

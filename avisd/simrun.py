@@ -12,7 +12,9 @@ Rules:
   paper's Experiment 1 columns): duration, travel distance (SimWorld.distance_mm, rearmost foot along the
   centreline), energy (the integral of SimWorld.power_w(): 12 V x servo current + the magnets that are on,
   a model) and cost of transport COT = E / (m g d) with m = 4.5 kg (the paper's 44.15 N); a failed trial
-  says why (fell / peeled off in SISN state N, stuck in state N, misclassified, overload fault).
+  says why (fell / peeled off in SISN state N, stuck in state N, misclassified, overload fault), led by
+  what the ground truth saw in its last 2 s: collided (a link, housing or the obstacle module touching a
+  pipe) and slipped (an attached sole moved >= SLIP_MM from where it attached). Both are listed per trial.
 - Output: a human summary, or with --json exactly one JSON object on stdout (logs go to stderr).
 - Pictures (issue 7): --view syncs MuJoCo's passive viewer from an observer (throttled in hal.sim.render);
   --snapshot-ticks renders offscreen PNGs at those loop ticks. Both live in hal.sim.render (avisd never
@@ -51,6 +53,15 @@ TRANSITION_KINDS: dict[int, str] = {
 
 HalBuilder = Callable[[Config, Callable[[], float], Any, int, int], Hal]
 COT_WEIGHT_N = 4.5 * 9.81  # m g of the robot (paper: 4.5 kg, W = 44.15 N)
+FOOT_NAMES = ("front", "hind")
+# An attached foot that moved this far from where it attached slipped: in 10-trial seed-0 runs of every
+# shipped scenario a successful trial's soles moved at most 8.3 mm (exp1-minus45), and with half the magnet
+# force the front foot on the +90 wall slides 17 mm before it peels (measured 2026-12-21).
+SLIP_MM = 12.0
+# A collision or slip that lasted into this window before the trial ended is named as its cause (a fall is
+# detected 0.5 s after the last foot contact).
+DIAGNOSIS_WINDOW_S = 2.0
+MAX_EVENTS = 20  # slips and collisions listed per trial in the JSON (the first ones)
 
 
 def cost_of_transport(energy_j: float, distance_mm: float) -> float | None:
@@ -140,6 +151,71 @@ class TransitionTracker:
 
 
 @dataclass
+class ContactEvents:
+    """Slips and collisions in a stream of ground-truth samples (one per tick), for the failure diagnosis.
+
+    A slip: an attached foot's sole centre moved at least SLIP_MM from where it was when it attached (one
+    event per attachment, with the largest displacement). A collision: a body geom (link, housing, obstacle
+    module) touching a pipe, one event per run of consecutive ticks.
+    """
+
+    slips: list[dict[str, Any]] = field(default_factory=list)
+    collisions: list[dict[str, Any]] = field(default_factory=list)
+    max_slip_mm: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    _anchor: list[Any] = field(default_factory=lambda: [None, None])  # sole position at attachment, per foot
+    _slip: list[dict[str, Any] | None] = field(default_factory=lambda: [None, None])  # open slip, per foot
+    _hit: dict[str, Any] | None = None  # the open collision
+    last_attached_s: float | None = None  # the last sample with a foot attached (where a fall begins)
+
+    def add(
+        self,
+        t_s: float,
+        attached: Sequence[bool],
+        sole_pos_m: Any,
+        body_contacts: Sequence[str],
+        state: str | None,
+    ) -> None:
+        if any(attached):
+            self.last_attached_s = t_s
+        for k in (0, 1):
+            if not attached[k]:
+                self._anchor[k] = None
+                self._slip[k] = None
+                continue
+            pos = [float(v) for v in sole_pos_m[k]]
+            if self._anchor[k] is None:
+                self._anchor[k] = pos
+                continue
+            moved_mm = 1000.0 * sum((a - b) ** 2 for a, b in zip(pos, self._anchor[k], strict=True)) ** 0.5
+            self.max_slip_mm[k] = max(self.max_slip_mm[k], round(moved_mm, 1))
+            ev = self._slip[k]
+            if ev is None and moved_mm >= SLIP_MM:
+                ev = {"foot": FOOT_NAMES[k], "start_s": round(t_s, 4), "state": state, "slip_mm": 0.0}
+                self._slip[k] = ev
+                self.slips.append(ev)
+            if ev is not None:
+                ev["end_s"] = round(t_s, 4)
+                ev["slip_mm"] = max(ev["slip_mm"], round(moved_mm, 1))
+        if body_contacts:
+            if self._hit is None:
+                self._hit = {"start_s": round(t_s, 4), "geoms": [], "state": state}
+                self.collisions.append(self._hit)
+            self._hit["end_s"] = round(t_s, 4)
+            self._hit["geoms"] = sorted({*self._hit["geoms"], *body_contacts})
+        else:
+            self._hit = None
+
+    def recent(self, end_s: float, window_s: float = DIAGNOSIS_WINDOW_S) -> tuple[dict[str, Any] | None, ...]:
+        """(the last collision, the last slip) that began by end_s and lasted into the window_s before it."""
+
+        def last(events: list[dict[str, Any]]) -> dict[str, Any] | None:
+            hits = [e for e in events if e["start_s"] <= end_s and e["end_s"] >= end_s - window_s]
+            return hits[-1] if hits else None
+
+        return last(self.collisions), last(self.slips)
+
+
+@dataclass
 class TrialWatch:
     """The runner's observer: ground truth and trace bookkeeping for one trial."""
 
@@ -151,6 +227,7 @@ class TrialWatch:
     energy_j: float = 0.0
     _t_prev_s: float | None = None
     state: str | None = None  # the active SISN state while a transition runs, e.g. "sisn3.s12"
+    events: ContactEvents = field(default_factory=ContactEvents)
 
     def __call__(self, rec: TickRecord) -> None:
         self.ticks += 1
@@ -169,6 +246,9 @@ class TrialWatch:
             key = f"sisn{k}.state"
             if 0 <= k < 4 and key in rec.trace.names:
                 self.state = f"sisn{k}.s{round(rec.trace[key])}"
+        sole_pos = getattr(self.world, "sole_pos_m", None)
+        if callable(sole_pos):
+            self.events.add(t_s, attached, sole_pos(), self.world.body_contacts(), self.state)
         distance = self.world.distance_mm() if callable(power) else None
         self.tracker.add(
             t_s,
@@ -320,7 +400,9 @@ async def run_trial(
         "success": outcome == "reached_goal",
         "outcome": outcome,
         "reason": reason,
-        "failure": failure_reason(outcome, reason, transitions, expected_oms(opts.scenario)),
+        "failure": failure_reason(
+            outcome, reason, transitions, expected_oms(opts.scenario), watch.events, sim_time_s
+        ),
         "sim_time_s": round(sim_time_s, 4),
         "distance_mm": round(distance_mm, 2),
         "energy_j": round(watch.energy_j, 1),
@@ -328,6 +410,9 @@ async def run_trial(
         "min_attached_feet": watch.min_attached_feet,
         "interlock_refusals": daemon.interlock_refusals,
         "transitions": transitions,
+        "max_slip_mm": watch.events.max_slip_mm,  # (front, hind): largest move of an attached sole
+        "slips": watch.events.slips[:MAX_EVENTS],
+        "collisions": watch.events.collisions[:MAX_EVENTS],
         "ticks": watch.ticks,
         "loop": daemon.status()["loop"],
         **({"snapshots": pictures.written} if opts.snapshot_ticks else {}),
@@ -335,14 +420,45 @@ async def run_trial(
 
 
 def failure_reason(
-    outcome: str, reason: str, transitions: list[dict[str, Any]], expected: set[int] | None
+    outcome: str,
+    reason: str,
+    transitions: list[dict[str, Any]],
+    expected: set[int] | None,
+    events: ContactEvents | None = None,
+    end_s: float | None = None,
 ) -> str | None:
-    """Why a trial failed, in the issue's words (None if it reached the goal)."""
+    """Why a trial failed, in the issue's words (None if it reached the goal).
+
+    A misclassification is the cause whatever followed. Otherwise a collision and/or a slip that lasted into
+    the last DIAGNOSIS_WINDOW_S before end_s come first ("collided: ...; slipped: ...; then ..."), then what
+    ended the trial: peeled off in state N (a fall during a transition), fell while crawling, fault, stuck.
+    """
     if outcome == "reached_goal":
         return None
     wrong = [tr for tr in transitions if expected is not None and tr["om"] not in expected]
     if wrong:
         return f"misclassified: OM {wrong[0]['om']} ({wrong[0]['kind']}) at {wrong[0]['start_s']:.1f} s"
+    base = _ending(outcome, reason, transitions)
+    if events is None or end_s is None:
+        return base
+    # A fall's causes happened while a foot still held: what the body hit on the way down is not one.
+    if outcome == "fell" and events.last_attached_s is not None:
+        end_s = min(end_s, events.last_attached_s)
+    hit, slip = events.recent(end_s)
+    causes = []
+    if hit is not None:
+        causes.append(f"collided: {', '.join(hit['geoms'])} against the pipe {_during(hit['state'])}")
+    if slip is not None:
+        slid = f"the {slip['foot']} foot slid {slip['slip_mm']:.0f} mm while attached"
+        causes.append(f"slipped: {slid} {_during(slip['state'])}")
+    return "; ".join(causes) + "; then " + base if causes else base
+
+
+def _during(state: str | None) -> str:
+    return f"in state {state}" if state else "while crawling"
+
+
+def _ending(outcome: str, reason: str, transitions: list[dict[str, Any]]) -> str:
     last = transitions[-1] if transitions and not transitions[-1]["success"] else None
     where = f" in state {last.get('last_state', '?')} of the {last['kind']} transition" if last else ""
     if outcome == "fell":

@@ -167,3 +167,25 @@ def test_the_inductive_sensor_reports_steel_only_where_the_world_counts_the_foot
         ** 2
     )
     assert force_n > 4.5 * 9.81  # it still carries the robot's weight at the switching gap
+
+
+def test_a_placed_robot_touches_the_pipe_with_its_soles_only() -> None:
+    world = _world({"segment": [{"length_mm": 3000.0}], "goal": {"at_mm": 1500.0}}, 500.0)
+    assert world.body_contacts() == ()
+
+
+def test_a_robot_pushed_into_the_pipe_reports_its_housings_touching_it() -> None:
+    world = _world({"segment": [{"length_mm": 3000.0}], "goal": {"at_mm": 1500.0}}, 500.0)
+    world.data.qpos[2] -= 0.06  # sink the whole robot 60 mm: the ankle housings meet the pipe
+    mujoco.mj_forward(world.model, world.data)
+    world.invalidate()
+    hits = world.body_contacts()
+    assert hits and all("_pad" not in g and "_plate" not in g for g in hits), hits
+
+
+def test_sole_positions_follow_the_robot() -> None:
+    world = _world({"segment": [{"length_mm": 3000.0}], "goal": {"at_mm": 1500.0}}, 500.0)
+    before = world.sole_pos_m()
+    world.data.qpos[0] += 0.012
+    mujoco.mj_forward(world.model, world.data)
+    assert np.allclose(world.sole_pos_m() - before, [[0.012, 0.0, 0.0]] * 2, atol=1e-9)

@@ -231,3 +231,75 @@ def test_a_failed_trial_names_the_state_it_failed_in() -> None:
     assert failure_reason("fell", "x", trs, {5}).startswith("peeled off in state sisn3.s12")
     assert failure_reason("fell", "x", trs, {4}).startswith("misclassified: OM 5")
     assert failure_reason("reached_goal", "x", [], {5}) is None
+
+
+def _feed(events, samples):
+    """samples: (t_s, attached, front_xyz_mm, hind_xyz_mm, body_contacts, state)."""
+    for t_s, att, front_mm, hind_mm, hits, state in samples:
+        pos = [[v / 1000.0 for v in front_mm], [v / 1000.0 for v in hind_mm]]
+        events.add(t_s, att, pos, hits, state)
+
+
+def test_an_attached_foot_that_moves_12_mm_is_a_slip_and_a_5_mm_creep_is_not() -> None:
+    from avisd.simrun import ContactEvents
+
+    ev = ContactEvents()
+    both, origin = (True, True), (0.0, 0.0, 0.0)
+    _feed(ev, [(0.0, both, origin, origin, (), None), (0.1, both, (5.0, 0.0, 0.0), origin, (), None)])
+    assert ev.slips == [] and ev.max_slip_mm == [5.0, 0.0]
+    moved = [(12.5, 0.0, 0.0), (9.0, 16.0, 0.0)]
+    _feed(ev, [(0.2, both, moved[0], origin, (), "sisn0.s18"), (0.3, both, moved[1], origin, (), "s")])
+    assert [(e["foot"], e["slip_mm"], e["state"], e["start_s"]) for e in ev.slips] == [
+        ("front", 18.4, "sisn0.s18", 0.2)
+    ]
+
+
+def test_a_foot_that_detaches_is_measured_again_from_where_it_next_attaches() -> None:
+    from avisd.simrun import ContactEvents
+
+    ev = ContactEvents()
+    o = (0.0, 0.0, 0.0)
+    far = (0.0, 0.0, 300.0)  # the hind foot stepped 0.3 m while detached
+    _feed(ev, [(0.0, (True, True), o, o, (), None), (0.1, (True, False), o, far, (), None)])
+    _feed(ev, [(0.2, (True, True), o, far, (), None), (0.3, (True, True), o, (0.0, 0.0, 303.0), (), None)])
+    assert ev.slips == [] and ev.max_slip_mm == [0.0, 3.0]
+
+
+def test_touching_ticks_in_a_row_are_one_collision_and_a_gap_starts_another() -> None:
+    from avisd.simrun import ContactEvents
+
+    ev = ContactEvents()
+    o, both = (0.0, 0.0, 0.0), (True, True)
+    hits = [("link2_geom",), ("link2_geom", "apex_housing"), (), ("front_housing",)]
+    _feed(ev, [(0.1 * i, both, o, o, h, "sisn0.s6") for i, h in enumerate(hits)])
+    assert [(c["start_s"], c["end_s"], c["geoms"]) for c in ev.collisions] == [
+        (0.0, 0.1, ["apex_housing", "link2_geom"]),
+        (0.3, 0.3, ["front_housing"]),
+    ]
+
+
+def test_a_failure_is_led_by_the_collision_that_lasted_into_its_last_two_seconds() -> None:
+    from avisd.simrun import ContactEvents, failure_reason
+
+    trs = [{"kind": "bend_90_to_135", "om": 2, "start_s": 1.0, "success": False, "last_state": "sisn0.s6"}]
+    o, both = (0.0, 0.0, 0.0), (True, True)
+    ev = ContactEvents()
+    _feed(ev, [(0.0, both, o, o, ("apex_housing",), None), (0.1, both, o, o, (), None)])  # long before
+    _feed(ev, [(9.0, both, o, o, ("front_housing",), "sisn0.s6"), (9.5, both, o, o, ("front_housing",), "s")])
+    fault = failure_reason("fault", "servo M2: overload", trs, {2}, ev, 10.0)
+    assert fault == (
+        "collided: front_housing against the pipe in state sisn0.s6; "
+        "then fault in state sisn0.s6 of the bend_90_to_135 transition: servo M2: overload"
+    )
+    assert failure_reason("fault", "x", trs, {2}, ev, 20.0) == failure_reason("fault", "x", trs, {2})
+
+
+def test_what_the_body_hits_after_the_last_foot_let_go_is_not_a_cause_of_the_fall() -> None:
+    from avisd.simrun import ContactEvents, failure_reason
+
+    trs = [{"kind": "bend_90_to_135", "om": 2, "start_s": 1.0, "success": False, "last_state": "sisn0.s20"}]
+    o = (0.0, 0.0, 0.0)
+    ev = ContactEvents()
+    let_go = (False, False)
+    _feed(ev, [(5.0, (True, False), o, o, (), "sisn0.s20"), (5.1, let_go, o, o, ("link1_geom",), "s")])
+    assert failure_reason("fell", "gone", trs, {2}, ev, 5.6).startswith("peeled off in state sisn0.s20")

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from avisd.config import Config
-from avisd.simrun import sim_config
+from avisd.simrun import SLIP_MM, sim_config
 from tests.sim_trials import one_trial
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
@@ -45,6 +45,13 @@ def test_half_magnet_force_is_reported_as_a_fall(half_force: dict[str, Any]) -> 
 
 def test_the_half_force_fall_is_a_peel_in_the_sisn0_hind_swing(half_force: dict[str, Any]) -> None:
     failure = str(half_force["failure"])
-    assert failure.startswith("peeled off in state sisn0.s"), failure
-    state = int(failure.split("state sisn0.s")[1].split()[0])
+    assert "peeled off in state sisn0.s" in failure, failure
+    state = int(failure.split("peeled off in state sisn0.s")[1].split()[0])
     assert 18 <= state <= 22  # hanging from the front foot: hind released (s18) until it lands (s22)
+
+
+def test_the_half_force_front_foot_slides_before_it_peels(half_force: dict[str, Any]) -> None:
+    failure = str(half_force["failure"])
+    assert failure.startswith("slipped: the front foot slid"), failure
+    assert any(e["foot"] == "front" and e["slip_mm"] >= SLIP_MM for e in half_force["slips"])
+    assert half_force["max_slip_mm"][0] >= SLIP_MM

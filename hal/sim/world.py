@@ -51,6 +51,7 @@ FALL_NO_CONTACT_S = 0.5
 STUCK_S = 120.0
 STUCK_PROGRESS_MM = 10.0
 CONTACT_DIST_M = 0.0005
+SOLE_GEOM_KEYS = ("_pad", "_plate")  # geoms named so are a sole's; every other robot geom is the body's
 PROGRESS_EVERY_CHUNKS = 15
 
 
@@ -135,6 +136,13 @@ class SimWorld:
             self._geom_foot[m.geom_bodyid == b] = k
         self._is_pipe_list: list[bool] = self._is_pipe.tolist()
         self._geom_foot_list: list[int] = self._geom_foot.tolist()
+        # The robot's geoms that should never touch a pipe: links, housings and the obstacle module (every
+        # robot geom but the sole pads and plates), by name, for the runner's "collided" diagnosis.
+        self._body_geom_name: dict[int, str] = {
+            i: m.geom(i).name
+            for i in range(m.ngeom)
+            if not self._is_pipe[i] and not any(k in m.geom(i).name for k in SOLE_GEOM_KEYS)
+        }
         self._geomgroup = np.zeros(6, dtype=np.uint8)
         self._geomgroup[PIPE_GROUP] = 1
         self._ray_geom = np.zeros(1, dtype=np.int32)
@@ -540,6 +548,29 @@ class SimWorld:
                 if foot >= 0:
                     touching[foot] = True
             return (touching[0], touching[1])
+
+    def body_contacts(self) -> tuple[str, ...]:
+        """Names of the robot's non-sole geoms (links, housings, obstacle module) touching a pipe now."""
+        with self._lock:
+            d = self.data
+            n = d.ncon
+            if n == 0:
+                return ()
+            names: list[str] = []
+            is_pipe, body = self._is_pipe_list, self._body_geom_name
+            for (g0, g1), dist in zip(d.contact.geom[:n].tolist(), d.contact.dist[:n].tolist(), strict=True):
+                if not dist <= CONTACT_DIST_M:
+                    continue
+                other = g1 if is_pipe[g0] else (g0 if is_pipe[g1] else -1)
+                name = body.get(other)
+                if name is not None and name not in names:
+                    names.append(name)
+            return tuple(names)
+
+    def sole_pos_m(self) -> NDArray[np.float64]:
+        """World positions of the two sole centres, (2, 3) m (front, hind): a copy."""
+        with self._lock:
+            return np.array(self.data.site_xpos[self._sole_site], dtype=float)
 
     def feet_attached(self) -> tuple[bool, bool]:
         """Magnet on and the air gap under the sole centre within attach_gap_mm."""

@@ -145,3 +145,13 @@ def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it(tmp_path: Path) -> None:
 def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal() -> None:
     trial = one_trial("exp1-plus135")
     assert trial["success"], trial["failure"]
+
+
+def test_the_135_degree_failure_is_diagnosed_as_the_lift_jamming_the_front_housing() -> None:
+    # What the xfail above fails with, as the runner explains it: the lift (s6) drives the front housing into
+    # the overhanging pipe and M2 stalls. When +135 is crossed this test goes with the xfail.
+    trial = one_trial("exp1-plus135")
+    failure = str(trial["failure"])
+    jammed = "collided: front_housing against the pipe in state sisn0.s6; then fault"
+    assert failure.startswith(jammed), failure
+    assert trial["min_attached_feet"] >= 1  # it holds: a fault, not a fall

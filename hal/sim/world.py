@@ -530,21 +530,25 @@ class SimWorld:
         with self._lock:
             return float((self._feet_s_m().min() - self._start_s_m.min()) * 1000.0)
 
+    def _touching_pipe(self) -> list[int]:
+        """The robot geoms in contact with a pipe now (within CONTACT_DIST_M); call with the lock held."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return []
+        # Plain lists: a handful of contacts per step, where numpy's per-call cost dominates.
+        is_pipe = self._is_pipe_list
+        out: list[int] = []
+        for (g0, g1), dist in zip(d.contact.geom[:n].tolist(), d.contact.dist[:n].tolist(), strict=True):
+            if dist <= CONTACT_DIST_M and is_pipe[g0] != is_pipe[g1]:
+                out.append(g1 if is_pipe[g0] else g0)
+        return out
+
     def feet_in_contact(self) -> tuple[bool, bool]:
         with self._lock:
-            d = self.data
-            n = d.ncon
-            if n == 0:
-                return (False, False)
-            contact = d.contact
-            # Plain lists: a handful of contacts per step, where numpy's per-call cost dominates.
-            is_pipe, geom_foot = self._is_pipe_list, self._geom_foot_list
             touching = [False, False]
-            for (g0, g1), dist in zip(contact.geom[:n].tolist(), contact.dist[:n].tolist(), strict=True):
-                if not dist <= CONTACT_DIST_M:
-                    continue
-                # The foot (0 front, 1 hind, -1 none) of a contact whose other geom is a pipe.
-                foot = geom_foot[g0] if is_pipe[g1] else (geom_foot[g1] if is_pipe[g0] else -1)
+            for g in self._touching_pipe():
+                foot = self._geom_foot_list[g]  # 0 front, 1 hind, -1 not a foot's geom
                 if foot >= 0:
                     touching[foot] = True
             return (touching[0], touching[1])
@@ -552,20 +556,8 @@ class SimWorld:
     def body_contacts(self) -> tuple[str, ...]:
         """Names of the robot's non-sole geoms (links, housings, obstacle module) touching a pipe now."""
         with self._lock:
-            d = self.data
-            n = d.ncon
-            if n == 0:
-                return ()
-            names: list[str] = []
-            is_pipe, body = self._is_pipe_list, self._body_geom_name
-            for (g0, g1), dist in zip(d.contact.geom[:n].tolist(), d.contact.dist[:n].tolist(), strict=True):
-                if not dist <= CONTACT_DIST_M:
-                    continue
-                other = g1 if is_pipe[g0] else (g0 if is_pipe[g1] else -1)
-                name = body.get(other)
-                if name is not None and name not in names:
-                    names.append(name)
-            return tuple(names)
+            body = self._body_geom_name
+            return tuple(dict.fromkeys(body[g] for g in self._touching_pipe() if g in body))
 
     def sole_pos_m(self) -> NDArray[np.float64]:
         """World positions of the two sole centres, (2, 3) m (front, hind): a copy."""

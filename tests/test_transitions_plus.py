@@ -2,10 +2,10 @@
 
 exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
-MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b). A 100-degree overhang (a scenario
-written into tmp_path, not shipped): SISN0 runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not
-crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
-OM 2 starts).
+MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); an 80-degree bevel is OM 2 too and
+crossed the same way (DEV 7e). A 100-degree overhang (a scenario written into tmp_path, not shipped): SISN0
+runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not crossed: its test is a strict xfail that
+names the gap (sisn0.toml DEV 7c: no seat within reach from where OM 2 starts).
 """
 
 from __future__ import annotations
@@ -75,6 +75,16 @@ def test_the_plus90_crossing_is_no_slower_than_the_papers_87_s(plus90: dict[str,
     (t,) = plus90["transitions"]
     assert t["duration_s"] <= 87.0
     assert t["distance_mm"] > 500.0  # the rear foot ends on the wall, not stepped in place
+
+
+def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_tick(tmp_path: Path) -> None:
+    # MoSe reads a wall leaning back 10 deg as OM 2; the fold of s12 raises M1 as it folds so the sole still
+    # reaches it (sisn0.toml DEV 7e), and the hind swing holds M4 so the front heel does not peel.
+    trial = one_trial(bend_variant("exp1-plus45", 80.0, tmp_path, "plus80"))
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
+    assert trial["min_attached_feet"] >= 1
+    assert trial["interlock_refusals"] == 0
 
 
 def _om2_start(ir1_mm: float) -> c.State:

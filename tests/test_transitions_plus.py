@@ -87,6 +87,28 @@ def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_ti
     assert trial["interlock_refusals"] == 0
 
 
+@pytest.fixture(scope="module")
+def plus85(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    # Seed 17 draws a trial in which the 3.5 cm hind lift of s18 (before sisn0.toml DEV 7f) pried the front
+    # toe off the 85 deg wall and the robot fell in the swing; skimming the hind toward the wall crosses it.
+    return one_trial(bend_variant("exp1-plus90", 85.0, tmp_path_factory.mktemp("plus85"), "plus85"), seed=17)
+
+
+def test_an_85_degree_bevel_is_climbed_where_lifting_the_hind_foot_peeled(plus85: dict[str, Any]) -> None:
+    assert [(t["om"], t["success"]) for t in plus85["transitions"]] == [(2, True)], plus85["failure"]
+    assert plus85["success"], plus85["failure"]
+    assert plus85["interlock_refusals"] == 0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the front toe still pries open while the hind heel drags in s18: IND0 drops for 0.2 s, so no "
+    "foot counts as attached for those ticks (sisn0.toml DEV 7f; 3 of 50 trials at +85)",
+)
+def test_the_85_degree_crossing_keeps_a_foot_attached_at_every_tick(plus85: dict[str, Any]) -> None:
+    assert plus85["min_attached_feet"] >= 1
+
+
 def _om2_start(ir1_mm: float) -> c.State:
     """Feed MoSe an OM 2 reading (IR0 40 mm, IR1 as given) in double support until OM 2 starts."""
     p = c.load_params()

@@ -1,9 +1,10 @@
 """The simulated world stays honest (issue 5): with half the magnet force the +90 crossing must fail.
 
-The +90 transition hangs the whole robot from the front magnet on the wall while the hind foot swings up
-(SISN0 s18..s22, sisn0.toml). At nominal force (260 N, x0.9..1.1) that foot holds the robot's moment with
-the hind sole 0.34 m from the wall; at 130 N it slides and peels while the hind foot swings, the robot
-falls off the pipe, and the trial is reported as a fall ("peeled off in state sisn0.sN").
+The +90 transition hangs the whole robot from the front magnet on the wall while the hind foot is moved
+toward the wall and swung onto it (SISN0 s18..s22, sisn0.toml). At nominal force (260 N, x0.9..1.1) that
+foot holds the robot's moment with the hind sole 0.34 m from the wall; at 130 N it slides and peels while
+the hind foot moves, the robot falls off the pipe, and the trial is reported as a fall ("peeled off in
+state sisn0.sN").
 """
 
 from __future__ import annotations

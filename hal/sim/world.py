@@ -196,6 +196,8 @@ class SimWorld:
         self._gaps_step = -1
         self._feet_s_cache: NDArray[np.float64] | None = None
         self._feet_s_step = -1
+        self._touch_cache: tuple[int, ...] | None = None
+        self._touch_step = -1
         if place:
             self.place(scenario.start_mm + self.draw.start_offset_mm)
 
@@ -508,7 +510,7 @@ class SimWorld:
     def invalidate(self) -> None:
         """Drop the per-step caches; call after changing MjData by hand (tests, kinematic sweeps)."""
         with self._lock:
-            self._gaps_cache = self._feet_s_cache = None
+            self._gaps_cache = self._feet_s_cache = self._touch_cache = None
             self._frame = None
 
     # -------------------------------------------------------------------------------------- ground truth
@@ -530,19 +532,24 @@ class SimWorld:
         with self._lock:
             return float((self._feet_s_m().min() - self._start_s_m.min()) * 1000.0)
 
-    def _touching_pipe(self) -> list[int]:
-        """The robot geoms in contact with a pipe now (within CONTACT_DIST_M); call with the lock held."""
+    def _touching_pipe(self) -> tuple[int, ...]:
+        """The robot geoms in contact with a pipe now (within CONTACT_DIST_M); call with the lock held.
+
+        Cached per physics step: the world's fall check (feet_in_contact, every chunk) and the runner's
+        collision watch (body_contacts, every tick) read the same contacts."""
+        if self._touch_step == self._steps and self._touch_cache is not None:
+            return self._touch_cache
         d = self.data
         n = d.ncon
-        if n == 0:
-            return []
-        # Plain lists: a handful of contacts per step, where numpy's per-call cost dominates.
-        is_pipe = self._is_pipe_list
         out: list[int] = []
-        for (g0, g1), dist in zip(d.contact.geom[:n].tolist(), d.contact.dist[:n].tolist(), strict=True):
-            if dist <= CONTACT_DIST_M and is_pipe[g0] != is_pipe[g1]:
-                out.append(g1 if is_pipe[g0] else g0)
-        return out
+        if n:
+            # Plain lists: a handful of contacts per step, where numpy's per-call cost dominates.
+            is_pipe = self._is_pipe_list
+            for (g0, g1), dist in zip(d.contact.geom[:n].tolist(), d.contact.dist[:n].tolist(), strict=True):
+                if dist <= CONTACT_DIST_M and is_pipe[g0] != is_pipe[g1]:
+                    out.append(g1 if is_pipe[g0] else g0)
+        self._touch_cache, self._touch_step = tuple(out), self._steps
+        return self._touch_cache
 
     def feet_in_contact(self) -> tuple[bool, bool]:
         with self._lock:

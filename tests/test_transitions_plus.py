@@ -3,9 +3,11 @@
 exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
 MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); an 80-degree bevel is OM 2 too and
-crossed the same way (DEV 7e). A 100-degree overhang (a scenario written into tmp_path, not shipped): SISN0
-runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not crossed: its test is a strict xfail that
-names the gap (sisn0.toml DEV 7c: no seat within reach from where OM 2 starts).
+crossed the same way (DEV 7e), and so is an 85-degree one on a draw where lifting the hind foot peeled the
+front (DEV 7f; that a foot stays attached there is a strict xfail). A 100-degree overhang (a scenario
+written into tmp_path, not shipped): SISN0 runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not
+crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
+OM 2 starts).
 """
 
 from __future__ import annotations
@@ -169,20 +171,26 @@ def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it(tmp_path: Path) -> None:
     assert trial["success"], trial["failure"]
 
 
+@pytest.fixture(scope="module")
+def plus135() -> dict[str, Any]:
+    return one_trial("exp1-plus135")
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="no front-foot seat on a 135 deg overhang within reach of where OM 2 starts (the only seat needs "
     "the hind 0.82 m from the corner, OM 2 starts at 0.47 m): SISN0's branch faults in its lift (DEV 7c)",
 )
-def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal() -> None:
-    trial = one_trial("exp1-plus135")
-    assert trial["success"], trial["failure"]
+def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal(plus135: dict[str, Any]) -> None:
+    assert plus135["success"], plus135["failure"]
 
 
-def test_the_135_degree_failure_is_diagnosed_as_the_lift_jamming_the_front_housing() -> None:
+def test_the_135_degree_failure_is_diagnosed_as_the_lift_jamming_the_front_housing(
+    plus135: dict[str, Any],
+) -> None:
     # What the xfail above fails with, as the runner explains it: the lift (s6) drives the front housing into
     # the overhanging pipe and M2 stalls. When +135 is crossed this test goes with the xfail.
-    trial = one_trial("exp1-plus135")
+    trial = plus135
     failure = str(trial["failure"])
     jammed = "collided: front_housing against the pipe in state sisn0.s6; then fault"
     assert failure.startswith(jammed), failure

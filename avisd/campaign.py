@@ -53,6 +53,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -167,6 +168,38 @@ def detection_ticks(fault: Fault, cfg: Config) -> int:
     return 1  # hardware_error: the Alert bit on the next status packet
 
 
+class HostPauseMeter:
+    """A thread that measures how long this whole process was kept off the CPU (the host's pause).
+
+    Every `period_s` it wakes and compares the wall time since its last wake-up with the CPU time the
+    process used meanwhile (all threads). A wake-up late because another thread of ours held the CPU or
+    the GIL shows that CPU time spent; a wake-up late because the host ran something else does not. The
+    pause is the wall gap minus the period and the process's CPU time, kept as its maximum over the run,
+    so a stall of our own making is not counted as the host's.
+    """
+
+    def __init__(self, period_s: float = 0.002) -> None:
+        self.period_s = period_s
+        self.max_pause_s = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="host-pause-meter", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+
+    def _run(self) -> None:
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        while not self._stop.wait(self.period_s):
+            wall1, cpu1 = time.perf_counter(), time.process_time()
+            pause_s = (wall1 - wall0) - self.period_s - (cpu1 - cpu0)
+            self.max_pause_s = max(self.max_pause_s, pause_s)
+            wall0, cpu0 = wall1, cpu1
+
+
 @dataclass
 class Violation:
     invariant: str
@@ -193,6 +226,9 @@ class ScheduleResult:
     # max_frame_age_s: the board really was silent (the host, not an injected fault), so the FAULT is right.
     host_stalls: int = 0
     board_max_gap_s: float = 0.0
+    # The longest time this process was off the CPU (HostPauseMeter): a bus-deadline FAULT in a transient
+    # schedule while the whole process was descheduled for longer than the deadline is also the host's.
+    host_max_pause_s: float = 0.0
     wall_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
@@ -208,6 +244,7 @@ class ScheduleResult:
             "overruns": self.overruns,
             "hold_retries": self.hold_retries,
             "host_stalls": self.host_stalls,
+            "host_max_pause_s": round(self.host_max_pause_s, 4),
             "violations": [v.as_dict() for v in self.violations],
             "reported": self.reported,
             "wall_s": round(self.wall_s, 2),
@@ -420,6 +457,8 @@ async def run_schedule(
 
     result = ScheduleResult(schedule)
     wall0 = time.perf_counter()
+    meter = HostPauseMeter()
+    meter.start()
     from hal.magnets import GpioMagnets, make_pin_factory
 
     clock = WallClock()
@@ -485,6 +524,8 @@ async def run_schedule(
         result.board_max_gap_s = float(getattr(board, "max_send_gap_s", 0.0))
         if gpio is not None:
             gpio.release_pins()
+        meter.stop()
+        result.host_max_pause_s = meter.max_pause_s
     result.overruns = int(status.get("loop", {}).get("overruns", 0))
     result.wall_s = time.perf_counter() - wall0
     _check_reports(logs, status, result)
@@ -492,8 +533,11 @@ async def run_schedule(
     if schedule.transient_only and result.fault_tick is not None:
         reason = str(status.get("reason"))
         starved = result.board_max_gap_s > cfg.sensorboard.max_frame_age_s
+        paused = result.host_max_pause_s > cfg.dynamixel.deadline_s
         if starved and "newest frame is" in reason:
             result.host_stalls += 1  # the emulated board itself went quiet: a true stale-frame FAULT
+        elif paused and "DeadlineExceeded" in reason:
+            result.host_stalls += 1  # the whole process was off the CPU past the bus deadline
         else:
             result.violations.append(
                 Violation("absorbed", result.fault_tick, f"transient faults latched FAULT: {reason}")
@@ -670,7 +714,7 @@ def format_report(report: CampaignReport) -> str:
         f"  faults: {', '.join(f'{k} {v}' for k, v in s['faults_by_kind'].items())}",
         f"  FAULT latched {s['fault_latch_ticks']} ticks after the first persistent fault; "
         f"{s['overruns']} tick overruns in all; "
-        f"{s['host_stalls']} stale-frame FAULTs from a starved emulator",
+        f"{s['host_stalls']} FAULTs of a starved host (emulator or whole process)",
         f"  ({s['what_runs']})",
     ]
     for r in report.results:

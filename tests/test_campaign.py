@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import multiprocessing
+import os
+import signal
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -142,6 +146,45 @@ def test_a_fault_missing_from_status_is_a_report_violation():
     assert [v.invariant for v in result.violations] == ["reported"]
 
 
+# ------------------------------------------------------------------ the host-pause meter
+
+
+def _meter_in_child(conn, spin_s: float) -> None:
+    meter = campaign.HostPauseMeter()
+    meter.start()
+    conn.send("ready")
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < spin_s:
+        sum(range(15_000_000))  # one C call that holds the GIL (~0.3 s): the meter's wake-up waits for it
+    meter.stop()
+    conn.send(meter.max_pause_s)
+
+
+@pytest.mark.parametrize("stop_s", [0.0, 0.25])
+def test_host_pause_meter_counts_the_process_stopped_not_its_own_busy_threads(stop_s):
+    # The child's main thread holds the GIL in long C calls for 0.8 s (the meter's wake-ups are late, but
+    # the process is on the CPU); the parent SIGSTOPs it for stop_s in the middle: only that is a host pause.
+    ctx = multiprocessing.get_context("fork")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_meter_in_child, args=(child, 0.8))
+    proc.start()
+    try:
+        assert parent.poll(10) and parent.recv() == "ready"
+        time.sleep(0.2)
+        if stop_s:
+            os.kill(proc.pid, signal.SIGSTOP)
+            time.sleep(stop_s)
+            os.kill(proc.pid, signal.SIGCONT)
+        assert parent.poll(10)
+        pause_s = parent.recv()
+    finally:
+        proc.join(5)
+    if stop_s:
+        assert pause_s > 0.6 * stop_s
+    else:
+        assert pause_s < 0.6 * 0.25
+
+
 # ------------------------------------------------------------------ campaigns over the emulators
 
 
@@ -166,8 +209,9 @@ def test_each_persistent_fault_latches_fault_holds_and_is_reported_once(kind):
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", campaign.TRANSIENT)
 def test_each_transient_fault_is_absorbed_without_fault(kind):
-    # A host stall (this VM pauses for up to ~200 ms: the emulator's own thread starved past max_frame_age_s)
-    # makes a stale-frame FAULT that is the machine's, not the fault's: such a run is repeated, and the
+    # A host stall (this VM pauses for up to ~200 ms) makes a FAULT that is the machine's, not the fault's:
+    # the emulator's own thread starved past max_frame_age_s (a stale frame), or the whole process kept off
+    # the CPU past the bus deadline (HostPauseMeter; a DeadlineExceeded). Such a run is repeated, and the
     # assertion holds for the first run without one.
     for _attempt in range(3):
         report = asyncio.run(campaign.run_campaign(1, seed=12, ticks=50, kinds=(kind,)))

@@ -11,22 +11,30 @@ Rules:
   magnet is on (obs.magnet_on, as driven after the last tick's interlock) AND its inductive sensor reports
   steel, so every switch has double support and a foot that did not land is never relied on. In OM 1
   the CPG waits in the double-support window until that holds (touch-down wait), pressing that foot down.
+- LoCo's pipe model (controller/terrain.py, ControllerSettings terrain_*) only acts after a touch-down
+  wait: the waiting foot is tipped by its toe/heel IRs, steps again if it is stuck, and is held until it
+  lies flat; the seated pose then fits a one-bend pipe that later swings follow. A run without a wait
+  (every shipped scenario's nominal crossings) keeps State.terrain at STRAIGHT and commands exactly the
+  straight-pipe IK.
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controller.api import Command, Obs, Trace
 from controller.au import au_update
-from controller.loco import cpg_step, deadband, ik, magnets, swing_lift, vrn
-from controller.params import Params
+from controller.loco import cpg_step, deadband, fk, ik_pose, magnets, swing_lift, vrn
+from controller.params import LoCoParams, Params
+from controller.settings import ControllerSettings
+from controller.terrain import Terrain, fit, landing_arc, relative_pose
 
 FloatArray = NDArray[np.float64]
+STRAIGHT = Terrain()  # no bend known, no offsets (Terrain is frozen, so one instance serves every State)
 
 
 @dataclass(frozen=True)
@@ -58,6 +66,7 @@ class State:
     em: tuple[bool, bool]  # last magnet command (front, hind)
     branch: bool = False  # the running SISN uses its sensed [branch] keyframes (latched when MoSe enabled it)
     twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
+    terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -204,21 +213,59 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     o1, o2 = (lp.cpg_amp, 0.0) if leaving else cpg_step(state.o1, state.o2, lp.cpg_w11, lp.cpg_w12)
     fr, hr = magnets(o2 / lp.cpg_amp, s.em_overlap)
     td = state.td
+    terrain = STRAIGHT if leaving else state.terrain
     # Touch-down wait: the CPG does not leave a double-support window until the foot that just landed
-    # holds on steel (IND), and the touch-down neuron presses that foot down meanwhile.
-    if om == 1 and not fr and not hind_holds:
-        o1, o2, td = state.o1, state.o2, max(-s.touchdown_max_m, td - s.touchdown_rate_m)
-    elif om == 1 and not hr and not front_holds:
-        o1, o2, td = state.o1, state.o2, min(s.touchdown_max_m, td + s.touchdown_rate_m)
+    # holds on steel (IND), and the touch-down neuron presses that foot down meanwhile, unless the foot
+    # already touches at toe and heel or steps again. A foot that had to wait also waits, held, until its
+    # toe and heel IRs agree (it lies flat), tipped by them (_terrain_wait).
+    hind_wait = om == 1 and not fr and (not hind_holds or terrain.landing == 2)
+    front_wait = om == 1 and not hr and (not front_holds or terrain.landing == 1)
+    if hind_wait or front_wait:
+        foot = 2 if hind_wait else 1
+        holds = hind_holds if hind_wait else front_holds
+        q_m, q_c = obs.joint_rad, state.mn
+        z_err = (
+            fk(float(q_m[1]), float(q_m[2]), float(q_m[4]), s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[1]
+            - fk(float(q_c[1]), float(q_c[2]), float(q_c[4]), s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[1]
+        )
+        terrain, press = _terrain_wait(s, lp, terrain, ir, foot, holds, z_err)
+        o1, o2 = state.o1, state.o2
+        if press and hind_wait:
+            td = max(-s.touchdown_max_m, td - s.touchdown_rate_m)
+        elif press:
+            td = min(s.touchdown_max_m, td + s.touchdown_rate_m)
     else:
         td = td * s.touchdown_decay
+    if terrain.restep == 1:
+        # A new step starts without the press: the pipe stopped the foot where it touched, so pressing on
+        # while it is carried forward would drag it, magnet on, and lever the other foot off (seen, +10 deg).
+        td = 0.0
     x1, x2 = o1 / lp.cpg_amp, o2 / lp.cpg_amp
     v = vrn(x1, speed)
     # Full lift from the slower of the two speed commands on (a start-up ramp lifts gradually; slow steps
     # near an obstacle still clear the pipe).
     sp_lift = min(s.sp_crawl, s.sp_near) if s.sp_near > 0.0 else s.sp_crawl
+    d_cpg = lp.d0_m + s.stride_gain_m * v
+    if om == 1 and not leaving:
+        free = (not fr and hind_holds, not hr and front_holds)  # that foot's magnet goes off this tick
+        lift_off = (free[0] and state.em[0], free[1] and state.em[1])
+        terrain, refit = _terrain_track(
+            s,
+            lp,
+            terrain,
+            state.mn,
+            obs.joint_rad,
+            d_cpg,
+            speed,
+            free,
+            lift_off,
+            both_hold and terrain.landing == 0,
+            not hind_holds,
+        )
+        td = 0.0 if refit else td
     dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, abs(speed) / sp_lift if sp_lift > 0 else 0.0) - td
-    m1, m2, m4 = ik(lp.d0_m + s.stride_gain_m * v, dz, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
+    rx, rz, rp = _terrain_pose(terrain, d_cpg)
+    m1, m2, m4 = ik_pose(rx, rz + dz, rp, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
     # AN: one leaky-integrator neuron on the filtered roll. Its output c steers a crab step: the yaw joints
     # M0/M5 swing the free foot sideways toward the pipe crown within each CPG cycle (phase u, 0 when
     # contracted, 1 when extended; M0 <= 0 and M5 >= 0 by their limits, so the direction picks the phase).
@@ -322,7 +369,24 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         stidx[sp.owner[i]] = params.sisn_local_n[i]
     values = np.concatenate(
         (
-            [l0, l1, l2, float(om), speed, roll, o1, o2, v, an, td],
+            [
+                l0,
+                l1,
+                l2,
+                float(om),
+                speed,
+                roll,
+                o1,
+                o2,
+                v,
+                an,
+                td,
+                terrain.theta,
+                terrain.a_hind,
+                terrain.dx,
+                terrain.dz,
+                terrain.pitch,
+            ],
             ipn,
             s_new,
             o_new,
@@ -360,5 +424,172 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         em=em,
         branch=branch,
         twist=twist,
+        terrain=terrain,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)
+
+
+def _terrain_pose(t: Terrain, d_cpg: float) -> tuple[float, float, float]:
+    """LoCo's commanded relative pose (front sole in the hind-sole frame) before the swing lift and press."""
+    if t.theta == 0.0:
+        x, z, p = d_cpg + t.dx, 0.0, 0.0
+    else:
+        x, z, p = relative_pose(t.a_hind, t.a_front, t.theta)
+    return x, z + t.dz, p + t.pitch
+
+
+def _terrain_wait(
+    s: ControllerSettings,
+    lp: LoCoParams,
+    t: Terrain,
+    ir: list[float],
+    foot: int,
+    holds: bool,
+    z_err_m: float,
+) -> tuple[Terrain, bool]:
+    """One tick of a touch-down wait of `foot` (1 front, 2 hind): (terrain, press). `press` says whether
+    the touch-down neuron presses the waiting foot this tick; `holds` whether it already holds on steel.
+
+    - not holding: tip the foot about its own sole toward the pipe (filtered toe/heel IRs), and press;
+    - not holding and stuck: toe and heel both touch (filtered IRs within terrain_touch_mm), or the press
+      is blocked (z_err_m, the measured minus the commanded height of the front sole in the hind frame,
+      stays terrain_block_m off): typically a sole bridging a concave corner (neither end can come closer,
+      the inductive sensor in the middle stays off, and pressing only stalls the servos). No press; after
+      terrain_bridge_ticks of it the foot steps again over terrain_restep_ticks: lifted, carried forward
+      (onto the pipe ahead) and put down, then pressed as before; `bridge` counts those ticks;
+    - holding: no press; tip until the filtered toe and heel IRs agree within terrain_flat_mm, or for at
+      most terrain_flat_ticks; then the wait ends (landing 0) and the CPG goes on.
+    """
+    raw_toe, raw_heel = (ir[3], ir[4]) if foot == 1 else (ir[5], ir[6])
+    valid = raw_toe > 0.0 and raw_heel > 0.0  # an IR dropout says nothing about the tilt
+    if t.landing != foot:
+        t = replace(
+            t,
+            landing=foot,
+            wait=0,
+            bridge=0,
+            restep=0,
+            toe_mm=raw_toe if valid else 0.0,
+            heel_mm=raw_heel if valid else 0.0,
+        )
+    g = s.terrain_ir_lp_gain
+    toe = t.toe_mm + g * (raw_toe - t.toe_mm) if valid else t.toe_mm
+    heel = t.heel_mm + g * (raw_heel - t.heel_mm) if valid else t.heel_mm
+    t = replace(t, wait=t.wait + 1, toe_mm=toe, heel_mm=heel)
+    sign = 1.0 if foot == 1 else -1.0  # front: away from the hind and up; hind: toward the front, up
+    if holds:
+        if abs(toe - heel) <= s.terrain_flat_mm or t.wait > s.terrain_flat_ticks:
+            return replace(t, landing=0, wait=0, bridge=0, restep=0, fresh=True), False
+        return _tip(s, lp, t, foot, toe - heel), False
+    if t.restep > 0:  # stepping again: lift, carry, put down, a third of the ticks each
+        n = s.terrain_restep_ticks
+        k, third = t.restep - 1, max(1, n // 3)
+        lift = s.terrain_restep_lift_m / third
+        dz = t.dz + (sign * lift if k < third else (-sign * lift if k >= n - third else 0.0))
+        dx = t.dx + (sign * s.terrain_restep_m / max(1, n - 2 * third) if third <= k < n - third else 0.0)
+        return replace(t, dz=dz, dx=dx, dx_goal=dx, restep=t.restep + 1 if k < n - 1 else 0), False
+    blocked = (z_err_m if foot == 1 else -z_err_m) > s.terrain_block_m
+    if blocked or (toe <= s.terrain_touch_mm and heel <= s.terrain_touch_mm):
+        bridge = t.bridge + 1
+        if (
+            bridge >= s.terrain_bridge_ticks
+            and abs(t.dx + sign * s.terrain_restep_m) <= s.terrain_dx_max_m + 1e-9
+        ):
+            return replace(t, bridge=0, restep=1), False  # the caller drops the press as the step starts
+        # still stuck, or no step left within the spacing offset's limit: wait, not pressed
+        return _tip(s, lp, replace(t, bridge=min(bridge, s.terrain_bridge_ticks)), foot, toe - heel), False
+    return _tip(s, lp, replace(t, bridge=max(0, t.bridge - 1)), foot, toe - heel), True
+
+
+def _tip(s: ControllerSettings, lp: LoCoParams, t: Terrain, foot: int, toe_minus_heel_mm: float) -> Terrain:
+    """Tip the landing foot about its own sole: toe farther than heel tips it toe down."""
+    tip = s.terrain_pitch_rate_rad * max(
+        -1.0, min(1.0, deadband(toe_minus_heel_mm, s.terrain_ir_deadband_mm) / s.terrain_ir_full_mm)
+    )
+    lim = s.terrain_pitch_max_rad
+    if foot == 1:
+        return replace(t, pitch=max(-lim, min(lim, t.pitch - tip)))
+    # the hind tips toe down: the front, fixed in the world, turns toe up in the hind frame and rises by its
+    # distance per rad
+    return replace(t, pitch=max(-lim, min(lim, t.pitch + tip)), dz=t.dz + lp.d0_m * tip)
+
+
+def _terrain_track(
+    s: ControllerSettings,
+    lp: LoCoParams,
+    t: Terrain,
+    mn: FloatArray,
+    joint_rad: FloatArray,
+    d_cpg: float,
+    speed: float,
+    free: tuple[bool, bool],
+    lift_off: tuple[bool, bool],
+    seated: bool,
+    hind_loose: bool,
+) -> tuple[Terrain, bool]:
+    """One LoCo tick of the pipe model: (terrain, refit). free / lift_off: (front, hind) swings this tick /
+    was released this tick; hind_loose: the hind foot does not hold (it swings or waits for steel).
+
+    - seated (both feet hold), on the first seated tick after a touch-down wait (fresh), or while a bend is
+      known and the measured relative pose (FK of the present joints) differs from the last command (FK of
+      mn) beyond the dead bands: the model is fitted to the measurement, a bend between the feet
+      (terrain.fit) or a straight pipe with the measured offsets. The fit reproduces the measured pose, so
+      no servo is left straining against a seated foot; `refit` then clears the touch-down press. With no
+      wait and no bend (every nominal run) nothing is fitted: fitting every double support changed the
+      shipped scenarios' runs and lost trials (flange 9/10, +45 8/10, +90 8/10, seed 0).
+    - the arc of the swinging foot follows the CPG's spacing, the stance foot's stays; once the hind is clear
+      past the bend both feet are on its second segment, which is the straight pipe again (theta 0).
+    - at lift-off, a landing predicted within terrain_clear_m of the bend is moved clear through the spacing
+      offset (dx_goal), which dx follows at terrain_dx_rate_m per tick while a foot swings.
+    """
+    if t == STRAIGHT:  # the nominal case: nothing known, nothing to do (and no FK on the hot path)
+        return t, False
+    refit = False
+    if seated and (t.fresh or t.theta != 0.0):
+        f = (float(joint_rad[1]), float(joint_rad[2]), float(joint_rad[4]))
+        c = (float(mn[1]), float(mn[2]), float(mn[4]))
+        x_m, z_m, p_m = fk(*f, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
+        x_c, z_c, p_c = fk(*c, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
+        db_m, db_rad = s.terrain_dz_deadband_m, s.terrain_pitch_deadband_rad
+        off = abs(x_m - x_c) > db_m or abs(z_m - z_c) > db_m or abs(p_m - p_c) > db_rad
+        if t.fresh or (t.theta != 0.0 and off):
+            refit = True
+            bend = fit(x_m, z_m, p_m, s.terrain_min_pitch_rad)
+            if bend is None:
+                dx = x_m - d_cpg
+                t = Terrain(dx=dx, dx_goal=dx, dz=z_m, pitch=p_m)
+            else:
+                theta, a_h, a_f = bend
+                dx = (a_f - a_h) - d_cpg
+                t = Terrain(theta=theta, a_hind=a_h, a_front=a_f, dx=dx, dx_goal=dx)
+    if t.theta == 0.0:
+        dx_goal = 0.0 if t.dz == 0.0 and t.pitch == 0.0 else t.dx_goal
+    else:
+        dx_goal = t.dx_goal
+        v_a, v_b = vrn(1.0, speed), vrn(-1.0, speed)
+        d_e, d_c = lp.d0_m + s.stride_gain_m * max(v_a, v_b), lp.d0_m + s.stride_gain_m * min(v_a, v_b)
+        clear = s.terrain_clear_m
+        if lift_off[0]:  # the front lands at the extended spacing
+            a_land = landing_arc(t.a_hind + d_e + t.dx, clear, True)
+            if d_e + (a_land - t.a_hind - d_e) > s.terrain_spacing_max_m:
+                a_land = landing_arc(t.a_hind + d_e + t.dx, clear, False)
+            dx_goal = a_land - t.a_hind - d_e
+        elif lift_off[1]:  # the hind lands at the contracted spacing
+            a_land = landing_arc(t.a_front - d_c - t.dx, clear, True)
+            if t.a_front - a_land < s.terrain_spacing_min_m:
+                a_land = landing_arc(t.a_front - d_c - t.dx, clear, False)
+            dx_goal = t.a_front - a_land - d_c
+    dx_goal = max(-s.terrain_dx_max_m, min(s.terrain_dx_max_m, dx_goal))
+    dx = t.dx
+    if free[0] or free[1]:
+        r = s.terrain_dx_rate_m
+        dx += max(-r, min(r, dx_goal - dx))
+    t = replace(t, dx=dx, dx_goal=dx_goal)
+    if t.theta != 0.0:
+        d = d_cpg + t.dx
+        # the loose hind's arc (swinging or waiting for steel) follows the spacing behind the front; else
+        # the front's ahead of the hind
+        t = replace(t, a_hind=t.a_front - d) if hind_loose else replace(t, a_front=t.a_hind + d)
+        if t.a_hind > s.terrain_clear_m and not hind_loose:  # both feet on the second segment: straight again
+            t = Terrain(dx=t.dx, dx_goal=0.0)
+    return t, refit

@@ -76,6 +76,26 @@ def ik(
     return -e1 + off[0], e1 - e2 + off[1], e2 + off[2]
 
 
+def ik_pose(
+    d_m: float,
+    dz_m: float,
+    pitch_rad: float,
+    l1: float,
+    l2: float,
+    h: float,
+    off: tuple[float, float, float],
+) -> tuple[float, float, float]:
+    """(M1, M2, M4) in rad that put the front sole at (d, dz) in the hind-sole frame, pitched by pitch_rad
+    (+ = front toe up against the hind sole, the fk pitch). pitch 0 is `ik` exactly."""
+    if pitch_rad == 0.0:
+        return ik(d_m, dz_m, l1, l2, h, off)
+    # M4 axis = sole point + h along the front sole's normal; solve the 2-link chain to it, then M4 turns
+    # the sole to the pitch.
+    ax, az = d_m - h * math.sin(pitch_rad), dz_m + h * math.cos(pitch_rad) - h
+    m1, m2, m4 = ik(ax, az, l1, l2, h, off)
+    return m1, m2, m4 - pitch_rad
+
+
 def fk(
     m1: float, m2: float, m4: float, l1: float, l2: float, h: float, off: tuple[float, float, float]
 ) -> tuple[float, float, float]:

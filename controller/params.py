@@ -650,7 +650,8 @@ def _aun(
 def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.om"]
     names += ["loco.spn.speed", "loco.spn.roll", "loco.cpg.o1", "loco.cpg.o2", "loco.vrn.out", "loco.an.out"]
-    names += ["loco.touchdown"]
+    names += ["loco.touchdown", "loco.terrain.theta_rad", "loco.terrain.a_hind_m", "loco.terrain.dx_m"]
+    names += ["loco.terrain.dz_m", "loco.terrain.pitch_rad"]
     names += [f"ipn.n{j}" for j in range(N_IPN)]
     flat_names = []
     for k, (off, m) in enumerate(zip(sisn.offsets, sisn.counts, strict=True)):

@@ -222,6 +222,128 @@ class ControllerSettings:
     touchdown_decay: float = field(
         default=0.9, metadata=_m("touch-down neuron decay per tick once the foot holds", min=0.0, max=1.0)
     )
+    # --- Terrain adoption (issue 5, gentle bends): the front sole's pose in the hind-sole frame that the
+    # feet were last seated in, beyond LoCo's nominal IK pose (0 on a straight pipe). On a bend MoSe does not
+    # classify (a 10 deg bevel), the front foot lands on a pipe pitched against the hind: toe-first, IND0
+    # never came and M2 pushed to Overload (exp1-plus45 with bend_deg 10: 0 of 3). While a landing foot
+    # waits for steel its toe/heel IRs tip it about its own sole (IR3/IR4 front, IR5/IR6 hind); in double
+    # support the measured pose (FK of the present joints) is adopted where it differs from the command by
+    # more than the dead bands (a straight pipe differs by at most 3.2 mm and 0.01 rad, seed 0, 60 s), so
+    # no servo holds a strain against a seated foot. The next swings keep that relative pose.
+    terrain_pitch_rate_rad: float = field(
+        default=0.004,
+        metadata=_m(
+            "sole tip per tick while a landing foot waits, at full toe/heel IR difference",
+            "rad",
+            min=0.0,
+            max=0.05,
+        ),
+    )
+    terrain_ir_full_mm: float = field(
+        default=10.0,
+        metadata=_m("toe/heel IR difference that tips at the full rate", "mm", min=1.0, max=100.0),
+    )
+    terrain_ir_deadband_mm: float = field(
+        default=3.0,
+        metadata=_m(
+            "toe/heel IR difference below which a waiting foot is not tipped", "mm", min=0.0, max=50.0
+        ),
+    )
+    terrain_dz_deadband_m: float = field(
+        default=0.005,
+        metadata=_m("height mismatch in double support that is not adopted", "m", min=0.0, max=0.05),
+    )
+    terrain_pitch_deadband_rad: float = field(
+        default=0.03,
+        metadata=_m("pitch mismatch in double support that is not adopted", "rad", min=0.0, max=0.5),
+    )
+    terrain_ir_lp_gain: float = field(
+        default=0.3, metadata=_m("low-pass gain of a waiting foot's toe and heel IRs", min=0.01, max=1.0)
+    )
+    terrain_flat_mm: float = field(
+        default=3.0,
+        metadata=_m(
+            "a held foot whose filtered toe and heel IRs agree within this lies flat", "mm", min=0.0, max=50.0
+        ),
+    )
+    terrain_flat_ticks: int = field(
+        default=90,
+        metadata=_m(
+            "longest a held foot is tipped toward flat before the CPG goes on", "ticks", min=0, max=3000
+        ),
+    )
+    terrain_touch_mm: float = field(
+        default=7.0,
+        metadata=_m(
+            "a waiting foot whose filtered toe and heel IRs both read this or less touches",
+            "mm",
+            min=0.0,
+            max=50.0,
+        ),
+    )
+    terrain_block_m: float = field(
+        default=0.004,
+        metadata=_m(
+            "a pressed foot whose measured height stays this far off the command is blocked",
+            "m",
+            min=0.0,
+            max=0.05,
+        ),
+    )
+    terrain_bridge_ticks: int = field(
+        default=15,
+        metadata=_m(
+            "ticks a waiting foot is stuck without steel before it steps again",
+            "ticks",
+            min=1,
+            max=300,
+        ),
+    )
+    terrain_restep_ticks: int = field(
+        default=30, metadata=_m("duration of that step", "ticks", min=1, max=300)
+    )
+    terrain_restep_m: float = field(
+        default=0.03, metadata=_m("how far that step carries the foot forward", "m", min=0.0, max=0.1)
+    )
+    terrain_restep_lift_m: float = field(
+        default=0.01, metadata=_m("how far that step lifts the foot", "m", min=0.0, max=0.05)
+    )
+    terrain_dx_max_m: float = field(
+        default=0.06,
+        metadata=_m("largest spacing offset new steps and moved landings may take", "m", min=0.0, max=0.2),
+    )
+    terrain_min_pitch_rad: float = field(
+        default=0.05,
+        metadata=_m(
+            "seated feet pitched against each other by less than this are on a straight pipe",
+            "rad",
+            min=0.0,
+            max=0.5,
+        ),
+    )
+    terrain_clear_m: float = field(
+        default=0.06,
+        metadata=_m(
+            "a foot lands at least this far (sole centre) from a bend; its pads are 0.045 m off centre",
+            "m",
+            min=0.0,
+            max=0.2,
+        ),
+    )
+    terrain_dx_rate_m: float = field(
+        default=0.002,
+        metadata=_m("spacing offset change per tick while a foot swings", "m", min=0.0, max=0.02),
+    )
+    terrain_spacing_min_m: float = field(
+        default=0.22, metadata=_m("smallest feet spacing a moved landing may take", "m", min=0.1, max=0.45)
+    )
+    terrain_spacing_max_m: float = field(
+        default=0.4, metadata=_m("largest feet spacing a moved landing may take", "m", min=0.1, max=0.47)
+    )
+    terrain_pitch_max_rad: float = field(
+        default=0.6,
+        metadata=_m("largest adopted pitch of the front sole against the hind", "rad", min=0.0, max=1.2),
+    )
 
     # --- AN (roll adaptation, neural.md 6.7; sign calibrated in hal/sim: + roll = right side down)
     # DEVIATION from "M3 = a" (6.7): the AN neuron drives a crab step through the yaw joints M0/M5, and the

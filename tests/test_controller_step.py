@@ -116,10 +116,63 @@ def test_crawling_waits_in_double_support_while_the_landed_foot_finds_no_steel()
     assert len({round(s.o1, 9) for s, _, _ in out[260:]}) == 1  # the CPG waits
 
 
+def run_following(observations, params=None):
+    """As run(), with a plant that follows: each obs reads the joints where the last command put them."""
+    p = params if params is not None else P
+    s = c.initial_state(p, p.joint_home)
+    out = []
+    mag, q = (True, True), p.joint_home.copy()
+    for o in observations:
+        s, cmd, tr = c.step(p, s, replace(o, magnet_on=mag, joint_rad=q))
+        mag, q = cmd.magnet_on, cmd.joint_goal_rad.copy()
+        out.append((s, cmd, tr))
+    return out
+
+
+# The hind foot landed 15 mm over the pipe (its toe and heel IRs) and finds no steel.
+HIND_OVER = obs(ir=(0.0, 0.0, 28.0, 4.0, 4.0, 15.0, 15.0), steel=(1.0, 0.0))
+
+
 def test_the_touch_down_press_stops_at_its_limit_while_no_steel_is_found():
-    out = run([obs()] * 200 + [obs(steel=(1.0, 0.0))] * 300)
+    out = run_following([obs()] * 200 + [HIND_OVER] * 300)
     td = [abs(tr["loco.touchdown"]) for _, _, tr in out[200:]]
     assert max(td) == pytest.approx(P.settings.touchdown_max_m)  # it presses, up to the limit and no further
+
+
+def test_a_press_the_pipe_blocks_stops_short_of_the_limit():
+    # The joints do not follow (run: the obs keeps reading home): the pipe holds the foot where it is.
+    out = run([obs()] * 200 + [HIND_OVER] * 300)
+    td = [abs(tr["loco.touchdown"]) for _, _, tr in out[200:]]
+    assert P.settings.terrain_block_m <= max(td) < P.settings.touchdown_max_m / 2
+
+
+def test_a_waiting_foot_that_touches_at_toe_and_heel_is_not_pressed_and_steps_again():
+    s = P.settings
+    out = run_following([obs()] * 200 + [obs(steel=(1.0, 0.0))] * 300)  # IR5/IR6 4 mm: on the pipe
+    waits = [(st, tr) for st, _, tr in out[200:] if st.terrain.landing == 2 or st.terrain.bridge]
+    assert waits, "the hind foot never waited"
+    assert all(tr["loco.touchdown"] == 0.0 for _, tr in waits)  # never pressed
+    dx = [tr["loco.terrain.dx_m"] for _, tr in waits]
+    # it steps again toward the front (the spacing shrinks), a re-step at a time, up to the offset's limit
+    steps = int(s.terrain_dx_max_m / s.terrain_restep_m + 1e-9)
+    assert min(dx) == pytest.approx(-s.terrain_restep_m * steps, abs=1e-9)
+    assert min(dx) < -s.terrain_restep_m / 2
+
+
+@pytest.mark.parametrize(("toe_mm", "heel_mm", "sign"), [(20.0, 8.0, -1.0), (8.0, 20.0, 1.0)])
+def test_a_waiting_front_foot_tips_toward_the_pipe_by_its_toe_and_heel_irs(toe_mm, heel_mm, sign):
+    # The front foot landed (hind holds) with its toe farther than its heel: it tips toe down (pitch -),
+    # and the other way round.
+    front_over = obs(ir=(0.0, 0.0, 28.0, toe_mm, heel_mm, 4.0, 4.0), steel=(0.0, 1.0))
+    out = run_following([obs()] * 300 + [front_over] * 100)
+    pitches = [tr["loco.terrain.pitch_rad"] for st, _, tr in out[300:] if st.terrain.landing == 1]
+    assert pitches and sign * pitches[-1] > 0.0 and sign * pitches[-1] > sign * pitches[0]
+
+
+def test_a_straight_pipe_never_touches_the_terrain_model():
+    out = run_following([obs()] * 1500)
+    assert all(st.terrain == out[0][0].terrain for st, _, _ in out)
+    assert out[0][0].terrain.theta == 0.0 and out[0][0].terrain.dx == 0.0
 
 
 def test_crawling_mode_follows_the_cpg_and_alternates_the_feet():

@@ -104,3 +104,21 @@ def test_placement_refuses_a_foot_off_the_pipe() -> None:
     raw = {"segment": [{"length_mm": 400.0}], "start": {"at_mm": 200.0}, "goal": {"at_mm": 300.0}}
     with pytest.raises(ScenarioError, match=r"start\.at_mm: .*not on the pipe"):
         make_world(parse_scenario(raw, "short.toml"))
+
+
+def test_with_bend_turns_the_one_bevel_and_keeps_the_rest() -> None:
+    from hal.sim import with_bend
+
+    base = load_scenario("exp1-plus90")
+    turned = with_bend(base, 95.0)
+    assert turned.name == "exp1-plus90-bend+95"
+    assert [seg.bend_deg for seg in turned.segments] == [0.0, 95.0]
+    assert (turned.start_mm, turned.goal_mm, turned.randomize) == (
+        base.start_mm,
+        base.goal_mm,
+        base.randomize,
+    )
+    with pytest.raises(ScenarioError, match="exactly one bend; exp2-pipeline has 4"):
+        with_bend(load_scenario("exp2-pipeline"), 95.0)
+    with pytest.raises(ScenarioError, match="straight has 0"):
+        with_bend(load_scenario("straight"), 10.0)

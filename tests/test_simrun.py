@@ -162,6 +162,25 @@ def test_sim_unknown_scenario_is_one_line_exit_2(capsys: pytest.CaptureFixture[s
     assert err.count("\n") == 1 and "no-such-pipe" in err
 
 
+@pytest.mark.skipif(not HAS_SIM, reason="needs the sim extra (mujoco)")
+def test_sim_bend_deg_runs_the_scenario_with_its_bevel_turned(capsys: pytest.CaptureFixture[str]) -> None:
+    main(["sim", "exp1-plus90", "--bend-deg", "95", "--json", "--max-sim-s", "0.5"])
+    assert json.loads(capsys.readouterr().out)["scenario"] == "exp1-plus90-bend+95"
+
+
+@pytest.mark.skipif(not HAS_SIM, reason="needs the sim extra (mujoco)")
+@pytest.mark.parametrize(
+    ("scenario", "bend", "says"),
+    [("exp2-pipeline", "95", "exactly one bend"), ("exp1-plus90", "200", "-150..150")],
+)
+def test_sim_bend_deg_that_cannot_apply_is_one_line_exit_2(
+    capsys: pytest.CaptureFixture[str], scenario: str, bend: str, says: str
+) -> None:
+    assert main(["sim", scenario, "--bend-deg", bend, "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err
+
+
 class FakeDevices:
     """What hal.emulated puts in Hal.world: the emulators, with the sim world behind them."""
 

@@ -1,6 +1,6 @@
-"""`avisd sim [SCENARIO] [--trials N] [--seed S] [--json] [--record PATH] [--realtime] [--socket PATH]
-[--devices direct|emulated] [--plot PNG] [--view] [--snapshot-ticks T1,T2,...]`: the daemon stack against
-the simulated world.
+"""`avisd sim [SCENARIO] [--bend-deg DEG] [--trials N] [--seed S] [--json] [--record PATH] [--realtime]
+[--socket PATH] [--devices direct|emulated] [--plot PNG] [--view] [--snapshot-ticks T1,T2,...]`: the daemon
+stack against the simulated world.
 
 Rules: a bad scenario or config is one line on stderr and exit 2; exit 0 only if every trial reached the
 goal, else 1. With --json stdout carries exactly one JSON object (the issue-3 schema) and logs go to
@@ -27,6 +27,13 @@ FALLBACK_SCENARIO = "straight"
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("sim", help="run the daemon against the simulated robot on a pipeline")
     p.add_argument("scenario", nargs="?", default=None, help="shipped scenario name or a scenario .toml path")
+    p.add_argument(
+        "--bend-deg",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="turn the scenario's one bevel to DEG (e.g. exp1-plus90 --bend-deg 95)",
+    )
     p.add_argument("--trials", type=int, default=1, help="number of trials (default 1)")
     p.add_argument("--seed", type=int, default=0, help="base random seed (trial i draws from (seed, i))")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
@@ -108,7 +115,7 @@ def _main(args: argparse.Namespace) -> int:
     cfg = simrun.sim_config(cfg)
     logs.configure(args.log_level, "json" if args.json else "auto", stream=sys.stderr)
     try:
-        from hal.sim import ScenarioError, load_scenario
+        from hal.sim import ScenarioError, load_scenario, with_bend
     except ImportError as exc:
         print(
             f'avisd sim: the simulation is not available ({exc}); pip install "avisd[sim]"', file=sys.stderr
@@ -117,6 +124,8 @@ def _main(args: argparse.Namespace) -> int:
     name = _scenario_name(args.scenario)
     try:
         scenario = load_scenario(name)
+        if args.bend_deg is not None:
+            scenario = with_bend(scenario, args.bend_deg)
     except ScenarioError as exc:
         print(f"avisd sim: {exc}", file=sys.stderr)
         return 2

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 from hal.ports import Clock, Hal
 from hal.settings import JointSettings
-from hal.sim.scenario import Scenario, ScenarioError, load_scenario, shipped_scenarios
+from hal.sim.scenario import Scenario, ScenarioError, load_scenario, shipped_scenarios, with_bend
 from hal.sim.settings import SimSettings
 
 if TYPE_CHECKING:
@@ -31,6 +31,7 @@ __all__ = [
     "make_sim_hal",
     "make_world",
     "shipped_scenarios",
+    "with_bend",
 ]
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -137,6 +137,25 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{where}: not valid TOML: {exc}") from exc
     return parse_scenario(raw, where)
+
+
+def with_bend(scenario: Scenario, bend_deg: float) -> Scenario:
+    """The scenario with its one bevel turned to bend_deg (`avisd sim --bend-deg`: a sweep over angles
+    without writing scenario files). Its name gains the angle, e.g. "exp1-plus90-bend+95"."""
+    bends = [i for i, seg in enumerate(scenario.segments) if i > 0 and seg.bend_deg != 0.0]
+    if len(bends) != 1:
+        raise ScenarioError(
+            f"{scenario.path}: --bend-deg needs a scenario with exactly one bend; "
+            f"{scenario.name} has {len(bends)}"
+        )
+    (i,) = bends
+    if scenario.segments[i].joint != "bevel":
+        raise ScenarioError(f"{scenario.path}: --bend-deg turns a bevel; segment[{i + 1}] is an elbow")
+    if not -150.0 <= bend_deg <= 150.0:
+        raise ScenarioError(f"--bend-deg: must be within -150..150 degrees, got {bend_deg:g}")
+    segments = list(scenario.segments)
+    segments[i] = replace(segments[i], bend_deg=bend_deg)
+    return replace(scenario, name=f"{scenario.name}-bend{bend_deg:+g}", segments=tuple(segments))
 
 
 def _check_keys(table: Any, allowed: set[str], where: str, prefix: str) -> dict[str, Any]:

@@ -508,10 +508,15 @@ def _tip(s: ControllerSettings, lp: LoCoParams, t: Terrain, foot: int, toe_minus
     )
     lim = s.terrain_pitch_max_rad
     if foot == 1:
-        return replace(t, pitch=max(-lim, min(lim, t.pitch - tip)))
+        return replace(t, pitch=_clip(t.pitch - tip, lim))
     # the hind tips toe down: the front, fixed in the world, turns toe up in the hind frame and rises by its
-    # distance per rad
-    return replace(t, pitch=max(-lim, min(lim, t.pitch + tip)), dz=t.dz + lp.d0_m * tip)
+    # distance per rad (of the tip the pitch limit let through)
+    pitch = _clip(t.pitch + tip, lim)
+    return replace(t, pitch=pitch, dz=_clip(t.dz + lp.d0_m * (pitch - t.pitch), s.terrain_dz_max_m))
+
+
+def _clip(x: float, lim: float) -> float:
+    return max(-lim, min(lim, x))
 
 
 def _terrain_track(
@@ -555,13 +560,23 @@ def _terrain_track(
         if t.fresh or (t.theta != 0.0 and off):
             refit = True
             bend = fit(x_m, z_m, p_m, s.terrain_min_pitch_rad)
-            if bend is None:
-                dx = x_m - d_cpg
-                t = Terrain(dx=dx, dx_goal=dx, dz=z_m, pitch=p_m)
-            else:
+            lim_x = s.terrain_dx_max_m
+            if (
+                bend is not None
+                and abs(bend[0]) <= s.terrain_pitch_max_rad
+                and abs(bend[2] - bend[1] - d_cpg) <= lim_x
+            ):
                 theta, a_h, a_f = bend
                 dx = (a_f - a_h) - d_cpg
                 t = Terrain(theta=theta, a_hind=a_h, a_front=a_f, dx=dx, dx_goal=dx)
+            else:  # a straight pipe with the measured offsets, each within its limit
+                dx = _clip(x_m - d_cpg, lim_x)
+                t = Terrain(
+                    dx=dx,
+                    dx_goal=dx,
+                    dz=_clip(z_m, s.terrain_dz_max_m),
+                    pitch=_clip(p_m, s.terrain_pitch_max_rad),
+                )
     if t.theta == 0.0:
         dx_goal = 0.0 if t.dz == 0.0 and t.pitch == 0.0 else t.dx_goal
     else:

@@ -312,6 +312,12 @@ class ControllerSettings:
         default=0.06,
         metadata=_m("largest spacing offset new steps and moved landings may take", "m", min=0.0, max=0.2),
     )
+    terrain_dz_max_m: float = field(
+        default=0.05,
+        metadata=_m(
+            "largest height offset of the front sole a tip or a straight fit may take", "m", min=0.0, max=0.2
+        ),
+    )
     terrain_min_pitch_rad: float = field(
         default=0.05,
         metadata=_m(

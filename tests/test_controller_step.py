@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -167,6 +168,31 @@ def test_a_waiting_front_foot_tips_toward_the_pipe_by_its_toe_and_heel_irs(toe_m
     out = run_following([obs()] * 300 + [front_over] * 100)
     pitches = [tr["loco.terrain.pitch_rad"] for st, _, tr in out[300:] if st.terrain.landing == 1]
     assert pitches and sign * pitches[-1] > 0.0 and sign * pitches[-1] > sign * pitches[0]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_the_terrain_model_stays_within_its_limits_whatever_the_feet_sense(seed):
+    # Random toe/heel IRs (dropouts too), flickering steel and joints that follow the command with noise:
+    # the pipe model may act on any of it, but its offsets stay bounded, its pose stays inside the IK's
+    # reach and the magnets are never both off.
+    rng = np.random.default_rng(seed)
+    s = P.settings
+    q = P.joint_home.copy()
+    st_ = c.initial_state(P, P.joint_home)
+    mag = (True, True)
+    for _ in range(1500):
+        ir = (0.0, 0.0, 28.0, *(float(x) if rng.random() > 0.02 else 0.0 for x in rng.uniform(1, 25, 4)))
+        steel = (float(rng.random() > 0.3), float(rng.random() > 0.3))
+        o = c.Obs(ir_mm=np.array(ir), steel=np.array(steel), roll_rad=0.0, joint_rad=q, magnet_on=mag)
+        st_, cmd, _ = c.step(P, st_, o)
+        t = st_.terrain
+        assert abs(t.dx) <= s.terrain_dx_max_m + 1e-9 and abs(t.pitch) <= s.terrain_pitch_max_rad + 1e-9
+        assert abs(t.dz) <= s.terrain_dz_max_m + s.terrain_restep_lift_m + 1e-9
+        assert abs(t.theta) <= math.pi / 2 and np.all(np.isfinite(cmd.joint_goal_rad))
+        assert any(cmd.magnet_on)
+        mag = cmd.magnet_on
+        q = cmd.joint_goal_rad + rng.normal(0.0, 0.01, 6)
 
 
 def test_a_straight_pipe_never_touches_the_terrain_model():

@@ -223,12 +223,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     if hind_wait or front_wait:
         foot = 2 if hind_wait else 1
         holds = hind_holds if hind_wait else front_holds
-        q_m, q_c = obs.joint_rad, state.mn
-        z_err = (
-            fk(float(q_m[1]), float(q_m[2]), float(q_m[4]), s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[1]
-            - fk(float(q_c[1]), float(q_c[2]), float(q_c[4]), s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[1]
-        )
-        terrain, press = _terrain_wait(s, lp, terrain, ir, foot, holds, z_err)
+        measured, commanded = _front_poses(s, lp, obs.joint_rad, state.mn)
+        terrain, press = _terrain_wait(s, lp, terrain, ir, foot, holds, measured[1] - commanded[1])
         o1, o2 = state.o1, state.o2
         if press and hind_wait:
             td = max(-s.touchdown_max_m, td - s.touchdown_rate_m)
@@ -519,6 +515,26 @@ def _clip(x: float, lim: float) -> float:
     return max(-lim, min(lim, x))
 
 
+Pose = tuple[float, float, float]
+
+
+def _front_poses(
+    s: ControllerSettings, lp: LoCoParams, joint_rad: FloatArray, mn: FloatArray
+) -> tuple[Pose, Pose]:
+    """The front sole's (x, z, pitch) in the hind-sole frame: measured (present joints) and commanded (mn)."""
+    measured = fk(
+        float(joint_rad[1]),
+        float(joint_rad[2]),
+        float(joint_rad[4]),
+        s.link1_m,
+        s.link2_m,
+        s.ankle_m,
+        lp.offsets,
+    )
+    commanded = fk(float(mn[1]), float(mn[2]), float(mn[4]), s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
+    return measured, commanded
+
+
 def _terrain_track(
     s: ControllerSettings,
     lp: LoCoParams,
@@ -551,10 +567,7 @@ def _terrain_track(
         return t, False
     refit = False
     if seated and (t.fresh or t.theta != 0.0):
-        f = (float(joint_rad[1]), float(joint_rad[2]), float(joint_rad[4]))
-        c = (float(mn[1]), float(mn[2]), float(mn[4]))
-        x_m, z_m, p_m = fk(*f, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
-        x_c, z_c, p_c = fk(*c, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
+        (x_m, z_m, p_m), (x_c, z_c, p_c) = _front_poses(s, lp, joint_rad, mn)
         db_m, db_rad = s.terrain_dz_deadband_m, s.terrain_pitch_deadband_rad
         off = abs(x_m - x_c) > db_m or abs(z_m - z_c) > db_m or abs(p_m - p_c) > db_rad
         if t.fresh or (t.theta != 0.0 and off):
@@ -586,7 +599,7 @@ def _terrain_track(
         clear = s.terrain_clear_m
         if lift_off[0]:  # the front lands at the extended spacing
             a_land = landing_arc(t.a_hind + d_e + t.dx, clear, True)
-            if d_e + (a_land - t.a_hind - d_e) > s.terrain_spacing_max_m:
+            if a_land - t.a_hind > s.terrain_spacing_max_m:
                 a_land = landing_arc(t.a_hind + d_e + t.dx, clear, False)
             dx_goal = a_land - t.a_hind - d_e
         elif lift_off[1]:  # the hind lands at the contracted spacing
@@ -594,7 +607,7 @@ def _terrain_track(
             if t.a_front - a_land < s.terrain_spacing_min_m:
                 a_land = landing_arc(t.a_front - d_c - t.dx, clear, False)
             dx_goal = t.a_front - a_land - d_c
-    dx_goal = max(-s.terrain_dx_max_m, min(s.terrain_dx_max_m, dx_goal))
+    dx_goal = _clip(dx_goal, s.terrain_dx_max_m)
     dx = t.dx
     if free[0] or free[1]:
         r = s.terrain_dx_rate_m

@@ -458,7 +458,6 @@ async def run_schedule(
     result = ScheduleResult(schedule)
     wall0 = time.perf_counter()
     meter = HostPauseMeter()
-    meter.start()
     from hal.magnets import GpioMagnets, make_pin_factory
 
     clock = WallClock()
@@ -493,6 +492,7 @@ async def run_schedule(
     loop = asyncio.get_running_loop()
     loop.add_signal_handler(signal.SIGTERM, daemon.shutdown)
     status: dict[str, Any] = {}
+    meter.start()  # from here on the finally below stops it
     try:
         with structlog.testing.capture_logs() as logs:
             try:

@@ -12,10 +12,10 @@ Rules:
   steel, so every switch has double support and a foot that did not land is never relied on. In OM 1
   the CPG waits in the double-support window until that holds (touch-down wait), pressing that foot down.
 - LoCo's pipe model (controller/terrain.py, ControllerSettings terrain_*) only acts after a touch-down
-  wait: the waiting foot is tipped by its toe/heel IRs, steps again if it is stuck, and is held until it
-  lies flat; the seated pose then fits a one-bend pipe that later swings follow. A run without a wait
-  (every shipped scenario's nominal crossings) keeps State.terrain at STRAIGHT and commands exactly the
-  straight-pipe IK.
+  wait: the waiting foot is tipped by its toe/heel IRs, steps again if it is stuck, and once it holds the
+  gait waits for it to lie flat; the next seated pose then fits a one-bend pipe that later swings follow.
+  A run without a wait (every shipped scenario's nominal crossings) keeps State.terrain at STRAIGHT and
+  commands exactly the straight-pipe IK.
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 
@@ -216,8 +216,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     terrain = STRAIGHT if leaving else state.terrain
     # Touch-down wait: the CPG does not leave a double-support window until the foot that just landed
     # holds on steel (IND), and the touch-down neuron presses that foot down meanwhile, unless the foot
-    # already touches at toe and heel or steps again. A foot that had to wait also waits, held, until its
-    # toe and heel IRs agree (it lies flat), tipped by them (_terrain_wait).
+    # already touches at toe and heel or steps again. Once a foot that had to wait holds, the gait stays
+    # paused until its toe and heel IRs agree (it lies flat) or terrain_flat_ticks pass: the other foot has
+    # let go by then, as at every step, so nothing pushes on the landed foot while its magnet pulls it flat,
+    # and the free foot's pitch follows the landed foot's tip (_terrain_wait). Keeping both feet on for it
+    # instead did worse (+10 deg 5/10 against 7/10, and -5 deg gained ticks with no foot attached).
     hind_wait = om == 1 and not fr and (not hind_holds or terrain.landing == 2)
     front_wait = om == 1 and not hr and (not front_holds or terrain.landing == 1)
     if hind_wait or front_wait:
@@ -453,8 +456,9 @@ def _terrain_wait(
       the inductive sensor in the middle stays off, and pressing only stalls the servos). No press; after
       terrain_bridge_ticks of it the foot steps again over terrain_restep_ticks: lifted, carried forward
       (onto the pipe ahead) and put down, then pressed as before; `bridge` counts those ticks;
-    - holding: no press; tip until the filtered toe and heel IRs agree within terrain_flat_mm, or for at
-      most terrain_flat_ticks; then the wait ends (landing 0) and the CPG goes on.
+    - holding (the other foot lets go meanwhile, as at every step): no press; tip until the filtered toe and
+      heel IRs agree within terrain_flat_mm, or for at most terrain_flat_ticks; then the wait ends
+      (landing 0), the next seated tick fits the model (fresh) and the CPG goes on.
     """
     raw_toe, raw_heel = (ir[3], ir[4]) if foot == 1 else (ir[5], ir[6])
     valid = raw_toe > 0.0 and raw_heel > 0.0  # an IR dropout says nothing about the tilt

@@ -222,14 +222,15 @@ class ControllerSettings:
     touchdown_decay: float = field(
         default=0.9, metadata=_m("touch-down neuron decay per tick once the foot holds", min=0.0, max=1.0)
     )
-    # --- Terrain adoption (issue 5, gentle bends): the front sole's pose in the hind-sole frame that the
-    # feet were last seated in, beyond LoCo's nominal IK pose (0 on a straight pipe). On a bend MoSe does not
-    # classify (a 10 deg bevel), the front foot lands on a pipe pitched against the hind: toe-first, IND0
-    # never came and M2 pushed to Overload (exp1-plus45 with bend_deg 10: 0 of 3). While a landing foot
-    # waits for steel its toe/heel IRs tip it about its own sole (IR3/IR4 front, IR5/IR6 hind); in double
-    # support the measured pose (FK of the present joints) is adopted where it differs from the command by
-    # more than the dead bands (a straight pipe differs by at most 3.2 mm and 0.01 rad, seed 0, 60 s), so
-    # no servo holds a strain against a seated foot. The next swings keep that relative pose.
+    # --- Terrain adoption (issue 5, gentle bends; controller/terrain.py, core._terrain_wait/_terrain_track).
+    # On a bend MoSe does not classify (a 10 deg bevel) the front foot lands on a pipe pitched against the
+    # hind: toe first, IND0 never came and M2 pushed to Overload (exp1-plus45 with bend_deg 10: 0 of 3).
+    # Only after a touch-down wait: the waiting foot is tipped about its own sole by its toe/heel IRs
+    # (IR3/IR4 front, IR5/IR6 hind); a stuck one (touching at toe and heel, or its press blocked) is not
+    # pressed and steps again; once it holds the gait waits for it to lie flat; the next seated pose (FK of
+    # the present joints) is fitted to one bend between the feet, which later swings follow. Runs without a
+    # wait never use any of this (a straight pipe's pose differs from the command by at most 3.2 mm and
+    # 0.01 rad, seed 0, 60 s; fitting in every double support lost shipped trials).
     terrain_pitch_rate_rad: float = field(
         default=0.004,
         metadata=_m(

@@ -1,9 +1,9 @@
 """Gentle bends that MoSe leaves to LoCo (issue 5): LoCo's pipe model and touch-down reflexes carry the robot.
 
-A -5 degree bevel (exp1-minus45 with bend_deg -5, written into tmp_path, not shipped) reads as a straight pipe
-to MoSe, so no SISN runs: the front foot lands past the crest lower than LoCo's straight-pipe pose puts it,
-and before the terrain adoption (ControllerSettings terrain_*) the touch-down press ran M1/M2 into Overload
-there (0 of 10 trials, seed 0). The draw below is one that failed.
+A -5 degree bevel (exp1-minus45 with bend_deg -5, built with hal.sim.with_bend, not shipped) reads as a
+straight pipe to MoSe, so no SISN runs: the front foot lands past the crest lower than LoCo's
+straight-pipe pose puts it, and before the terrain adoption (ControllerSettings terrain_*) the touch-down
+press ran M1/M2 into Overload there (0 of 10 trials, seed 0). The draw below is one that failed.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reas
 
 
 @pytest.fixture(scope="module")
-def minus5(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    return one_trial(bend_variant("exp1-minus45", -5.0, tmp_path_factory.mktemp("minus5"), "minus5"), seed=0)
+def minus5() -> dict[str, Any]:
+    return one_trial(bend_variant("exp1-minus45", -5.0), seed=0)
 
 
 def test_loco_crawls_over_a_5_degree_crest_by_itself(minus5: dict[str, Any]) -> None:

@@ -4,8 +4,8 @@ exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 b
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
 MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); an 80-degree bevel is OM 2 too and
 crossed the same way (DEV 7e), and so is an 85-degree one on a draw where lifting the hind foot peeled the
-front (DEV 7f; that a foot stays attached there is a strict xfail). A 100-degree overhang (a scenario
-written into tmp_path, not shipped): SISN0 runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not
+front (DEV 7f; that a foot stays attached there is a strict xfail). A 100-degree overhang (built with
+hal.sim.with_bend, not shipped): SISN0 runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not
 crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
 OM 2 starts).
 """
@@ -79,10 +79,10 @@ def test_the_plus90_crossing_is_no_slower_than_the_papers_87_s(plus90: dict[str,
     assert t["distance_mm"] > 500.0  # the rear foot ends on the wall, not stepped in place
 
 
-def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_tick(tmp_path: Path) -> None:
+def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_tick() -> None:
     # MoSe reads a wall leaning back 10 deg as OM 2; the fold of s12 raises M1 as it folds so the sole still
     # reaches it (sisn0.toml DEV 7e), and the hind swing holds M4 so the front heel does not peel.
-    trial = one_trial(bend_variant("exp1-plus45", 80.0, tmp_path, "plus80"))
+    trial = one_trial(bend_variant("exp1-plus45", 80.0))
     assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
     assert trial["success"], trial["failure"]
     assert trial["min_attached_feet"] >= 1
@@ -90,10 +90,10 @@ def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_ti
 
 
 @pytest.fixture(scope="module")
-def plus85(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+def plus85() -> dict[str, Any]:
     # Seed 17 draws a trial in which the 3.5 cm hind lift of s18 (before sisn0.toml DEV 7f) pried the front
     # toe off the 85 deg wall and the robot fell in the swing; skimming the hind toward the wall crosses it.
-    return one_trial(bend_variant("exp1-plus90", 85.0, tmp_path_factory.mktemp("plus85"), "plus85"), seed=17)
+    return one_trial(bend_variant("exp1-plus90", 85.0), seed=17)
 
 
 def test_an_85_degree_bevel_is_climbed_where_lifting_the_hind_foot_peeled(plus85: dict[str, Any]) -> None:
@@ -151,8 +151,8 @@ def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path:
 
 
 @pytest.fixture(scope="module")
-def plus100(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    return one_trial(bend_variant("exp1-plus90", 100.0, tmp_path_factory.mktemp("plus100"), "plus100"))
+def plus100() -> dict[str, Any]:
+    return one_trial(bend_variant("exp1-plus90", 100.0))
 
 
 def test_the_robot_climbs_onto_a_100_degree_overhang_and_reaches_the_goal(plus100: dict[str, Any]) -> None:
@@ -165,8 +165,8 @@ def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str,
     assert plus100["interlock_refusals"] == 0
 
 
-def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it(tmp_path: Path) -> None:
-    trial = one_trial(bend_variant("exp1-plus45", 60.0, tmp_path, "plus60"))
+def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it() -> None:
+    trial = one_trial(bend_variant("exp1-plus45", 60.0))
     assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(3, True)], trial["failure"]
     assert trial["success"], trial["failure"]
 

@@ -21,6 +21,7 @@ Rules:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -32,6 +33,8 @@ from controller.loco import cpg_step, deadband, fk, ik_pose, magnets, swing_lift
 from controller.params import LoCoParams, Params
 from controller.settings import ControllerSettings
 from controller.terrain import Terrain, fit, landing_arc, relative_pose
+
+_COS45 = math.sqrt(0.5)  # IR1 looks 45 deg up (neural.md 4)
 
 FloatArray = NDArray[np.float64]
 STRAIGHT = Terrain()  # no bend known, no offsets (Terrain is frozen, so one instance serves every State)
@@ -64,7 +67,7 @@ class State:
     au: FloatArray  # (2, 60) AU+ / AU- of all five layers
     mn: FloatArray  # (6,) motor neurons M0..M5 (rad), the last command
     em: tuple[bool, bool]  # last magnet command (front, hind)
-    branch: bool = False  # the running SISN uses its sensed [branch] keyframes (latched when MoSe enabled it)
+    branch: int = 0  # the running SISN's sensed branch, 1-based (0: its own keyframes), latched at its start
     twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
     terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
 
@@ -109,6 +112,16 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
     )
 
 
+def _bend_deg(l0_mm: float, l1_mm: float, none_mm: float, ir1_above_ir0_mm: float) -> float:
+    """The bend-angle neuron: the slope (deg, in the front sole's frame) of the line through the points where
+    IR0 (forward) and IR1 (45 deg up, ir1_above_ir0_mm higher) meet the surface ahead; 0 when either sees
+    nothing (a surface below 45 deg never meets IR1)."""
+    if l0_mm >= none_mm or l1_mm >= none_mm:
+        return 0.0
+    r1 = l1_mm * _COS45
+    return math.degrees(math.atan2(ir1_above_ir0_mm + r1, r1 - l0_mm))
+
+
 def _sign_db(x: float, db: float) -> float:
     return 1.0 if x > db else (-1.0 if x < -db else 0.0)
 
@@ -140,6 +153,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     else:
         l0, l1, l2 = raw[0], raw[1], raw[2]
         lp3, lp4 = raw[3], raw[4]
+    bend = _bend_deg(l0, l1, none, s.mose_ir1_above_ir0_mm)
     om = state.om
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
     both_hold = front_holds and hind_holds
@@ -159,9 +173,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     elif om == 1:
         refractory = refractory - 1 if refractory > 0 else 0
         new_cand = 0
-        for r, rule in enumerate(params.mose_rules):
+        for r, (rule, (ab, bb)) in enumerate(zip(params.mose_rules, params.mose_bend_rules, strict=True)):
             (a0, b0), (a1, b1), (a2, b2) = rule
-            if a0 <= l0 <= b0 and a1 <= l1 <= b1 and a2 <= l2 <= b2:
+            if a0 <= l0 <= b0 and a1 <= l1 <= b1 and a2 <= l2 <= b2 and ab <= bend <= bb:
                 new_cand = r + 2
                 break
         count = (count + 1 if new_cand == cand else 1) if new_cand else 0
@@ -182,12 +196,14 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             om, refractory = 1, s.mose_refractory_ticks
     entering = state.om == 1 and om != 1
     # A SISN's sensed branch (sisnK.toml [branch], e.g. SISN0's overhang keyframes) is chosen once, from the
-    # filtered IR1 - IR0 on the tick MoSe enables it, and held until MoSe releases the SISN.
+    # filtered IR1 - IR0 and the bend-angle neuron on the tick MoSe enables it (the first branch whose
+    # conditions hold), and held
+    # until MoSe releases the SISN.
     if entering:
-        k_om = om - 2
-        branch = params.aun.branch_sel[k_om] >= 0 and l1 - l0 <= params.aun.branch_ir1_minus_ir0_max_mm[k_om]
+        conds = params.aun.branches[om - 2]
+        branch = next((i + 1 for i, (mx, bmin, _) in enumerate(conds) if l1 - l0 <= mx and bend >= bmin), 0)
     else:
-        branch = state.branch and om != 1
+        branch = state.branch if om != 1 else 0
     leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
     start_rad = state.mn if leaving else state.start_rad
     # Back to LoCo, M3 keeps the twist the transition's last pose left between the two seated feet (its last
@@ -329,7 +345,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     sel = om - 2 if om >= 2 else 4
     w_in, w_rs = params.aun_w_in[sel], params.aun_w_rs[sel]
     if branch:  # the running SISN's sensed [branch] keyframes
-        w_in, w_rs = ap.w_in_branch[ap.branch_sel[sel]], ap.w_rs_branch[ap.branch_sel[sel]]
+        v = ap.branches[sel][branch - 1][2]
+        w_in, w_rs = ap.w_in_branch[v], ap.w_rs_branch[v]
     z = np.concatenate((s_new, au_prev.ravel()))
     ai_en = w_in @ z
     n_units = ap.units.n
@@ -372,6 +389,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 l0,
                 l1,
                 l2,
+                bend,
                 float(om),
                 speed,
                 roll,

@@ -100,11 +100,12 @@ class AUNParams:
     au3_em: slice
     au4: slice
     modes: dict[str, AUMode]
-    # Optional sensed branch of a SISN (sisnK.toml [branch]): SISN k runs with the W_D / W_E^rs variant
-    # w_in_branch[branch_sel[k]] / w_rs_branch[...] when, on the tick MoSe enables it, the filtered IR1 - IR0
-    # is at most branch_ir1_minus_ir0_max_mm[k] (branch_sel -1 = no branch).
-    branch_sel: tuple[int, ...] = (-1, -1, -1, -1)
-    branch_ir1_minus_ir0_max_mm: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    # Optional sensed branches of a SISN (sisnK.toml [branch], or [[branch]] for several): branches[k] lists
+    # (ir1_minus_ir0_max_mm, bend_min_deg, variant) in the file's order; SISN k runs with the W_D / W_E^rs
+    # variant w_in_branch[variant] / w_rs_branch[variant] of the first whose conditions hold on the tick MoSe
+    # enables it (filtered IR1 - IR0 at most the bound, bend-angle neuron at least the minimum), else with
+    # its own tables.
+    branches: tuple[tuple[tuple[float, float, int], ...], ...] = ((), (), (), ())
     w_in_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, 18)))
 
@@ -133,6 +134,7 @@ class Params:
     aun: AUNParams
     loco: LoCoParams
     mose_rules: tuple[tuple[tuple[float, float], ...], ...]  # ((lo, hi) x IR0..IR2) per OM 2..5
+    mose_bend_rules: tuple[tuple[float, float], ...]  # (lo, hi) of the bend-angle neuron per OM 2..5, deg
     sisn_local_n: tuple[float, ...]  # the paper's neuron index (2i) of each flat state
     aun_w_in: FloatArray  # = aun.w_in (flat access for the tick)
     aun_w_rs: FloatArray
@@ -540,19 +542,30 @@ def _aun(
     # W_E_rs override that SISN's own tables on top (issue 5: SISN0's overhang keyframes).
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
-    branch_sel, branch_max = [-1, -1, -1, -1], [0.0, 0.0, 0.0, 0.0]
+    branch_max: list[list[tuple[float, float]]] = [[], [], [], []]  # (ir1 - ir0 max mm, bend min deg)
+    branch_where: list[list[str]] = [[], [], [], []]  # "branch" or "branch[i]", for messages
     for kk, sf in enumerate(sisn_files):
         own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
         own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
         variants.append((kk, kk, sf, {**shared_wd, **own_wd}, {**shared_rs, **own_rs}, own_rs))
-        if "branch" in sf.data:
-            br = sf.table(sf.data["branch"], "branch")
-            sf.no_extra(br, ("doc", "ir1_minus_ir0_max_mm", "W_D", "W_E_rs"), "branch")
-            key = "branch.ir1_minus_ir0_max_mm"
-            branch_max[kk] = sf.num(sf.get(br, "ir1_minus_ir0_max_mm", "branch"), key, -400.0, 400.0)
-            b_tbl = sf.table(br.get("W_D", {}), "branch.W_D")
-            b_wd = _wd_table(sf, b_tbl, "branch.W_D", actions, adaptive, True)
-            b_rs = _rs_table(sf, sf.table(br.get("W_E_rs", {}), "branch.W_E_rs"), "branch.W_E_rs", actions)
+        raw_br = sf.data.get("branch")
+        if raw_br is None:
+            continue
+        listed = isinstance(raw_br, list)
+        for bi, item in enumerate(raw_br if listed else [raw_br]):
+            at = f"branch[{bi}]" if listed else "branch"
+            br = sf.table(item, at)
+            sf.no_extra(br, ("doc", "ir1_minus_ir0_max_mm", "bend_min_deg", "W_D", "W_E_rs"), at)
+            if "ir1_minus_ir0_max_mm" not in br and "bend_min_deg" not in br:
+                raise sf.err(at, "needs its condition: ir1_minus_ir0_max_mm and/or bend_min_deg")
+            key = f"{at}.ir1_minus_ir0_max_mm"
+            mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
+            bmin = sf.num(br.get("bend_min_deg", 0.0), f"{at}.bend_min_deg", 0.0, 180.0)
+            branch_max[kk].append((mx, bmin))
+            branch_where[kk].append(at)
+            b_tbl = sf.table(br.get("W_D", {}), f"{at}.W_D")
+            b_wd = _wd_table(sf, b_tbl, f"{at}.W_D", actions, adaptive, True)
+            b_rs = _rs_table(sf, sf.table(br.get("W_E_rs", {}), f"{at}.W_E_rs"), f"{at}.W_E_rs", actions)
             wd_b, rs_b = {**shared_wd, **own_wd, **b_wd}, {**shared_rs, **own_rs, **b_rs}
             variants.append((-1, kk, sf, wd_b, rs_b, {**own_rs, **b_rs}))
     n_sel = N_SISN_SEL + sum(1 for v in variants if v[0] < 0)
@@ -560,11 +573,12 @@ def _aun(
     w_rs = np.zeros((n_sel, 6, 18))
     drives: list[dict[int, list[str]]] = [{} for _ in range(n_sel)]  # per variant: action -> joints it drives
     extra = N_SISN_SEL
+    branch_sel: list[list[int]] = [[], [], [], []]  # per SISN: the sel of each branch variant, in order
     for sel_k, owner_k, sf, wd, rs, own_rs in variants:
         sel = sel_k
         if sel < 0:
             sel, extra = extra, extra + 1
-            branch_sel[owner_k] = sel
+            branch_sel[owner_k].append(sel)
         eff_wd.append(wd)
         for (a, unit), tgt in wd.items():
             j = actions.index(a)
@@ -606,16 +620,14 @@ def _aun(
     # Within one state, no two actions may drive the same joint: W_D would add their targets.
     for st_i, act_idx in enumerate(sisn.actions):
         owner = int(sisn.owner[st_i])
-        for sel in (owner, branch_sel[owner]):
-            if sel < 0:
-                continue
+        for vi, sel in enumerate((owner, *branch_sel[owner])):
             seen: dict[str, str] = {}
             for ai in act_idx:
                 for unit in drives[sel].get(ai, []):
                     if unit in seen:
                         state = sisn.state_names[st_i].split(":")[0].split(".")[1]
                         fname = sisn_files[owner].name
-                        where = "[W_D]" if sel == owner else "[branch.W_D]"
+                        where = "[W_D]" if vi == 0 else f"[{branch_where[owner][vi - 1]}.W_D]"
                         raise WeightsError(
                             f"{fname}: {state}.actions: {seen[unit]} and {actions[ai]} both drive {unit} "
                             f'(W_D adds their targets); set one of them "off" in {fname} {where}'
@@ -640,15 +652,17 @@ def _aun(
         au3_em=slice(s3 + 6, s3 + 8),
         au4=slice(s4, s4 + 8),
         modes=modes,
-        branch_sel=tuple(s - N_SISN_SEL if s >= 0 else -1 for s in branch_sel),
-        branch_ir1_minus_ir0_max_mm=tuple(branch_max),
+        branches=tuple(
+            tuple((*cond, sel - N_SISN_SEL) for cond, sel in zip(branch_max[k], branch_sel[k], strict=True))
+            for k in range(4)
+        ),
         w_in_branch=w_in_branch,
         w_rs_branch=w_rs_branch,
     )
 
 
 def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
-    names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.om"]
+    names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.bend_deg", "mose.om"]
     names += ["loco.spn.speed", "loco.spn.roll", "loco.cpg.o1", "loco.cpg.o2", "loco.vrn.out", "loco.an.out"]
     names += ["loco.touchdown", "loco.terrain.theta_rad", "loco.terrain.a_hind_m", "loco.terrain.dx_m"]
     names += ["loco.terrain.dz_m", "loco.terrain.pitch_rad"]
@@ -715,6 +729,7 @@ def load_params(settings: ControllerSettings | None = None, *, data_dir: Path | 
         aun=aun,
         loco=loco,
         mose_rules=win,
+        mose_bend_rules=s.mose_bend_windows(),
         sisn_local_n=tuple(
             float(2 * i)
             for off, m in zip(sisn.offsets, sisn.counts, strict=True)

@@ -37,6 +37,10 @@ def _win(doc: str, default: float) -> Any:
     return field(default=default, metadata=_m(doc, "mm", min=0.0, max=400.0))
 
 
+def _bend(doc: str, default: float) -> Any:
+    return field(default=default, metadata=_m(doc, "deg", min=0.0, max=180.0))
+
+
 @dataclass(frozen=True)
 class ControllerSettings:
     """Constants of MoSe, LoCo (SPN, CPG, VRN, AN, IK, MN) and the TraCo input filters."""
@@ -86,11 +90,12 @@ class ControllerSettings:
     # pipe); approaching a flange IR2 stays at 31.9 mm until IR0 < ~21 mm. IR1 sees neither. So OM 3 is
     # "IR2 below 30.5 mm while IR0 sees something within 75 mm"; no IR0 lower bound, because the front
     # swing lifts IR2 and resets MoSe's persistence, and LoCo may stop a stride nearer (SISN1 slides back).
-    # IR1 floor 105 (was 380, "IR1 sees nothing"): a steep bevel (+60) is in IR1's range (116..170 mm while
-    # IR2 drops below 30.5), and stays above the +90 wall's IR1 (< ~105 while IR0 < 75), so +60 is OM 3.
+    # No IR1 floor (was 105, and 380 = "IR1 sees nothing" before that): a steep bevel is in IR1's range
+    # (+60 116..170 mm, +75 ~100 mm while IR2 drops below 30.5); the bend-angle neuron's window (below)
+    # keeps a +90 wall out instead.
     om3_ir0_min_mm: float = _win("OM 3 rule: filtered IR0 lower bound", 0.0)
     om3_ir0_max_mm: float = _win("OM 3 rule: filtered IR0 upper bound", 75.0)
-    om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 105.0)
+    om3_ir1_min_mm: float = _win("OM 3 rule: filtered IR1 lower bound", 0.0)
     om3_ir1_max_mm: float = _win("OM 3 rule: filtered IR1 upper bound", 400.0)
     om3_ir2_min_mm: float = _win("OM 3 rule: filtered IR2 lower bound", 0.0)
     om3_ir2_max_mm: float = _win("OM 3 rule: filtered IR2 upper bound", 30.5)
@@ -121,6 +126,25 @@ class ControllerSettings:
     om5_ir1_max_mm: float = _win("OM 5 rule: filtered IR1 upper bound", 400.0)
     om5_ir2_min_mm: float = _win("OM 5 rule: filtered IR2 lower bound", 30.5)
     om5_ir2_max_mm: float = _win("OM 5 rule: filtered IR2 upper bound", 90.0)
+    # Bend-angle neuron (DEV, issue 5): IR0 (forward) and IR1 (45 deg up, mose_ir1_above_ir0_mm higher on
+    # the module) hit the surface ahead at two points; the slope of the line through them, in the front
+    # sole's frame, is the bend's angle when both rays meet the new pipe: mose.bend_deg =
+    # atan2(dz + r1 sin 45, r1 cos 45 - r0) in degrees, 0 when either ray sees nothing (IR1 never meets a
+    # bevel below 45 deg). Sim, at the OM triggers: +60 reads 60, +70 70, +75 75, +80 80, +90 90 (+-1).
+    # Its window per OM splits SISN0 from SISN1 where the IR boxes alone could not: a +70/+75 bevel reads
+    # IR1 <= 100 mm at IR0 40..48 mm, inside OM 2's box, as a +80..+90 wall does a little farther out.
+    mose_ir1_above_ir0_mm: float = field(
+        default=10.0,
+        metadata=_m("height of IR1's origin above IR0's on the obstacle module", "mm", min=-100.0, max=100.0),
+    )
+    om2_bend_min_deg: float = _bend("OM 2 rule: bend-angle neuron lower bound", 77.5)
+    om2_bend_max_deg: float = _bend("OM 2 rule: bend-angle neuron upper bound", 180.0)
+    om3_bend_min_deg: float = _bend("OM 3 rule: bend-angle neuron lower bound", 0.0)
+    om3_bend_max_deg: float = _bend("OM 3 rule: bend-angle neuron upper bound", 77.5)
+    om4_bend_min_deg: float = _bend("OM 4 rule: bend-angle neuron lower bound", 0.0)
+    om4_bend_max_deg: float = _bend("OM 4 rule: bend-angle neuron upper bound", 180.0)
+    om5_bend_min_deg: float = _bend("OM 5 rule: bend-angle neuron lower bound", 0.0)
+    om5_bend_max_deg: float = _bend("OM 5 rule: bend-angle neuron upper bound", 180.0)
 
     # --- SPN (neural.md 6.2)
     sp_crawl: float = field(
@@ -441,8 +465,16 @@ class ControllerSettings:
                     raise ValueError(
                         f"om{om}_ir{s}_min_mm: must not exceed om{om}_ir{s}_max_mm ({hi}), got {lo}"
                     )
+            lo, hi = getattr(self, f"om{om}_bend_min_deg"), getattr(self, f"om{om}_bend_max_deg")
+            if lo > hi:
+                raise ValueError(f"om{om}_bend_min_deg: must not exceed om{om}_bend_max_deg ({hi}), got {lo}")
         if self.link1_m + self.link2_m <= 0.0:
             raise ValueError("link2_m: links must have positive length")
+
+    def mose_bend_windows(self) -> tuple[tuple[float, float], ...]:
+        """The bend-angle neuron's (lo, hi) window per OM 2..5, degrees."""
+        g = self.__getattribute__
+        return tuple((g(f"om{k}_bend_min_deg"), g(f"om{k}_bend_max_deg")) for k in (2, 3, 4, 5))
 
     def mose_windows(self) -> tuple[tuple[tuple[float, float], ...], ...]:
         """The rule table as ((lo, hi) for IR0, IR1, IR2) per OM 2..5."""

@@ -139,13 +139,14 @@ def test_sisn0_runs_its_overhang_branch_when_ir1_reads_a_wall_leaning_back() -> 
 
 def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path: Path) -> None:
     data = Path(c.__file__).parent / "data"
-    for f in data.glob("*.toml"):  # every SISN with a [branch] table (sisn0, sisn1) loses it
+    for f in data.glob("*.toml"):  # every SISN with a [branch] table or tables (sisn0, sisn1) loses them
         text = f.read_text()
-        if "\n[branch]\n" in text:
-            text = text[: text.index("\n[branch]\n")] + "\n"
+        for table in ("\n[branch]\n", "\n[[branch]]\n"):
+            if table in text:
+                text = text[: text.index(table)] + "\n"
         (tmp_path / f.name).write_text(text)
     shipped, plain = c.load_params(), c.load_params(data_dir=tmp_path)
-    assert plain.aun.branch_sel == (-1, -1, -1, -1)
+    assert plain.aun.branches == ((), (), (), ())
     assert np.array_equal(plain.aun_w_in, shipped.aun_w_in)
     assert np.array_equal(plain.aun_w_rs, shipped.aun_w_rs)
 

@@ -1,0 +1,123 @@
+"""MoSe's bend-angle neuron and the SISN branches it selects (issue 5: +70..+75 bevels are SISN1's).
+
+Readings are built from the geometry, not copied from a run: a plane through the pipe's surface ahead at
+angle theta, met by IR0 (forward) and IR1 (45 deg up, mose_ir1_above_ir0_mm higher) from the same module.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import controller as c
+from controller.core import _bend_deg
+from controller.params import WeightsError
+
+P = c.load_params()
+DZ_MM = P.settings.mose_ir1_above_ir0_mm
+
+
+def readings(theta_deg: float, ir0_mm: float) -> tuple[float, float]:
+    """(IR0, IR1) in mm for a surface rising at theta that IR0 meets ir0_mm ahead."""
+    th = math.radians(theta_deg)
+    # The plane through (ir0, 0) with direction (cos th, sin th); IR1 starts at (0, DZ) along (1, 1)/sqrt 2:
+    # solve (0, DZ) + t (c, c) = (ir0, 0) + u (cos th, sin th) for t.
+    cc = math.sqrt(0.5)
+    det = cc * (-math.sin(th)) - cc * (-math.cos(th))
+    t = ((ir0_mm - 0.0) * (-math.sin(th)) - (0.0 - DZ_MM) * (-math.cos(th))) / det
+    return ir0_mm, t
+
+
+@given(st.floats(50.0, 135.0), st.floats(20.0, 120.0))
+def test_the_bend_neuron_reads_the_slope_both_rays_meet(theta_deg: float, ir0_mm: float) -> None:
+    r0, r1 = readings(theta_deg, ir0_mm)
+    if not 0.0 < r1 < P.settings.mose_none_mm:
+        return  # IR1 does not meet this plane within its range
+    assert _bend_deg(r0, r1, P.settings.mose_none_mm, DZ_MM) == pytest.approx(theta_deg, abs=1e-6)
+
+
+def test_the_bend_neuron_reads_0_when_either_ray_sees_nothing() -> None:
+    none = P.settings.mose_none_mm
+    assert _bend_deg(40.0, none, none, DZ_MM) == 0.0  # a +45 bevel never meets IR1
+    assert _bend_deg(none, 60.0, none, DZ_MM) == 0.0
+
+
+def _double_support(p: c.Params, ir0_mm: float, ir1_mm: float, ir2_mm: float) -> c.Obs:
+    """Both feet on steel at home, the frontal IRs as given, the sole IRs touching."""
+    return c.Obs(
+        ir_mm=np.array([ir0_mm, ir1_mm, ir2_mm, 4.0, 4.0, 4.0, 4.0]),
+        steel=np.array([1.0, 1.0]),
+        roll_rad=0.0,
+        joint_rad=np.array(p.joint_home),
+        magnet_on=(True, True),
+    )
+
+
+def _start(theta_deg: float, ir0_mm: float, ir2_mm: float, p: c.Params = P) -> c.State:
+    """Feed MoSe the readings of a theta bevel in double support until an OM starts."""
+    r0, r1 = readings(theta_deg, ir0_mm)
+    st_ = c.initial_state(p, np.array(p.joint_home))
+    o = _double_support(p, r0, r1, ir2_mm)
+    for _ in range(p.settings.mose_persist_ticks + 5):
+        st_, _, trace = c.step(p, st_, o)
+        assert trace["mose.bend_deg"] == pytest.approx(theta_deg, abs=0.5)
+        if st_.om != 1:
+            return st_
+    raise AssertionError("no OM started")
+
+
+@pytest.mark.parametrize("theta_deg", [70.0, 75.0])
+def test_a_70_to_75_degree_bevel_is_sisn1s_with_its_very_steep_keyframes(theta_deg: float) -> None:
+    # IR1 reads <= 100 mm here (inside OM 2's IR box, as a wall does a little farther out): the bend
+    # neuron's window, not the boxes, makes it OM 3.
+    r0, r1 = readings(theta_deg, 40.0)
+    assert r1 <= P.settings.om2_ir1_max_mm and P.settings.om2_ir0_min_mm <= r0 <= P.settings.om2_ir0_max_mm
+    st_ = _start(theta_deg, 40.0, ir2_mm=25.0)
+    assert (st_.om, st_.branch) == (3, 1)
+
+
+def test_a_60_degree_bevel_runs_sisn1s_steep_branch_and_a_45_degree_one_its_own_keyframes() -> None:
+    assert (_start(60.0, 30.0, ir2_mm=25.0).om, _start(60.0, 30.0, ir2_mm=25.0).branch) == (3, 2)
+    none = P.settings.mose_none_mm
+    st_ = c.initial_state(P, np.array(P.joint_home))
+    o = _double_support(P, 40.0, 0.0, 25.0)  # IR1 sees nothing: raw 0
+    for _ in range(P.settings.mose_persist_ticks + 5):
+        st_, _, trace = c.step(P, st_, o)
+        assert trace["mose.ir1_lp"] == none and trace["mose.bend_deg"] == 0.0
+    assert (st_.om, st_.branch) == (3, 0)
+
+
+@pytest.mark.parametrize("theta_deg", [85.0, 90.0])
+def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
+    assert _start(theta_deg, 50.0, ir2_mm=32.0).om == 2
+
+
+def _data_copy(tmp_path: Path, sisn1_text: str) -> Path:
+    data = Path(c.__file__).parent / "data"
+    for f in data.glob("*.toml"):
+        (tmp_path / f.name).write_text(f.read_text())
+    (tmp_path / "sisn1.toml").write_text(sisn1_text)
+    return tmp_path
+
+
+def test_a_branch_without_a_condition_is_refused_naming_it(tmp_path: Path) -> None:
+    text = (Path(c.__file__).parent / "data" / "sisn1.toml").read_text()
+    assert "bend_min_deg = 67.5\n" in text
+    bad = _data_copy(tmp_path, text.replace("bend_min_deg = 67.5\n", "", 1))
+    with pytest.raises(WeightsError, match=r"sisn1\.toml: branch\[0\]: needs its condition"):
+        c.load_params(data_dir=bad)
+
+
+def test_the_first_branch_whose_conditions_hold_runs(tmp_path: Path) -> None:
+    # Swap the two [[branch]] tables: the 60-degree one (IR1 - IR0 <= 250) then also takes a +75 bevel.
+    text = (Path(c.__file__).parent / "data" / "sisn1.toml").read_text()
+    head, first, second = text.split("\n[[branch]]\n")
+    swapped_text = f"{head}\n[[branch]]\n{second}\n[[branch]]\n{first}"
+    swapped = c.load_params(data_dir=_data_copy(tmp_path, swapped_text))
+    assert [b[:2] for b in swapped.aun.branches[1]] == [(250.0, 0.0), (400.0, 67.5)]
+    assert _start(75.0, 40.0, ir2_mm=25.0, p=swapped).branch == 1

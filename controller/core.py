@@ -122,6 +122,13 @@ def _bend_deg(l0_mm: float, l1_mm: float, none_mm: float, ir1_above_ir0_mm: floa
     return math.degrees(math.atan2(ir1_above_ir0_mm + r1, r1 - l0_mm))
 
 
+def _adopt_flags(params: Params, om: int, branch: int) -> FloatArray:
+    """Per flat SISN state: 1 where turning on adopts the measured pose (the running branch's, if any)."""
+    if branch:
+        return params.aun.adopt_branch[params.aun.branches[om - 2][branch - 1][2]]
+    return params.sisn.adopt
+
+
 def _sign_db(x: float, db: float) -> float:
     return 1.0 if x > db else (-1.0 if x < -db else 0.0)
 
@@ -333,7 +340,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         au_prev[0, ap.au3_motor] = state.mn
         au_prev[0, ap.au3_em] = (1.0 if state.em[0] else 0.0, 1.0 if state.em[1] else 0.0)
         au_prev[1, ap.au3_motor.start : ap.au3_em.stop] = 0.0
-    elif om != 1 and (sp.adopt * s_new * (1.0 - s_prev)).any():
+    elif om != 1 and (_adopt_flags(params, om, branch) * s_new * (1.0 - s_prev)).any():
         # DEV (sisnK.toml adopt_pose): a state that turns on with adopt_pose stores the MEASURED pose in the
         # AU3 memory (paper III-C3: AU3 "stores the final motor position ... as the initial position in the
         # next state"). After a foot was pressed onto the pipe, the command then equals the pose the pipe

@@ -106,6 +106,9 @@ class AUNParams:
     # enables it (filtered IR1 - IR0 at most the bound, bend-angle neuron at least the minimum), else with
     # its own tables.
     branches: tuple[tuple[tuple[float, float, int], ...], ...] = ((), (), (), ())
+    # Per branch variant: the SISN's adopt flags (SISNParams.adopt) plus the states the branch's adopt_pose
+    # list names, so a branch may drop a press's preload where its own keyframes need it.
+    adopt_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     w_in_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, 18)))
 
@@ -544,6 +547,7 @@ def _aun(
     variants: list[_Tables] = []
     branch_max: list[list[tuple[float, float]]] = [[], [], [], []]  # (ir1 - ir0 max mm, bend min deg)
     branch_where: list[list[str]] = [[], [], [], []]  # "branch" or "branch[i]", for messages
+    adopt_branch: list[FloatArray] = []  # per branch variant, in variant order
     for kk, sf in enumerate(sisn_files):
         own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
         own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
@@ -555,13 +559,24 @@ def _aun(
         for bi, item in enumerate(raw_br if listed else [raw_br]):
             at = f"branch[{bi}]" if listed else "branch"
             br = sf.table(item, at)
-            sf.no_extra(br, ("doc", "ir1_minus_ir0_max_mm", "bend_min_deg", "W_D", "W_E_rs"), at)
+            keys = ("doc", "ir1_minus_ir0_max_mm", "bend_min_deg", "adopt_pose", "W_D", "W_E_rs")
+            sf.no_extra(br, keys, at)
             if "ir1_minus_ir0_max_mm" not in br and "bend_min_deg" not in br:
                 raise sf.err(at, "needs its condition: ir1_minus_ir0_max_mm and/or bend_min_deg")
             key = f"{at}.ir1_minus_ir0_max_mm"
             mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
             bmin = sf.num(br.get("bend_min_deg", 0.0), f"{at}.bend_min_deg", 0.0, 180.0)
             branch_max[kk].append((mx, bmin))
+            ad = sisn.adopt.copy()
+            names = br.get("adopt_pose", [])
+            if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+                raise sf.err(f"{at}.adopt_pose", f"must be a list of state names like 's20', got {names!r}")
+            for n in names:
+                flat = [i for i, sn in enumerate(sisn.state_names) if sn.split(":")[0] == f"sisn{kk}.{n}"]
+                if not flat:
+                    raise sf.err(f"{at}.adopt_pose", f"no state {n!r} in this SISN")
+                ad[flat[0]] = 1.0
+            adopt_branch.append(ad)
             branch_where[kk].append(at)
             b_tbl = sf.table(br.get("W_D", {}), f"{at}.W_D")
             b_wd = _wd_table(sf, b_tbl, f"{at}.W_D", actions, adaptive, True)
@@ -656,6 +671,7 @@ def _aun(
             tuple((*cond, sel - N_SISN_SEL) for cond, sel in zip(branch_max[k], branch_sel[k], strict=True))
             for k in range(4)
         ),
+        adopt_branch=np.array(adopt_branch).reshape(len(adopt_branch), len(sisn.adopt)),
         w_in_branch=w_in_branch,
         w_rs_branch=w_rs_branch,
     )

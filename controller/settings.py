@@ -133,14 +133,18 @@ class ControllerSettings:
     # bevel below 45 deg). Sim, at the OM triggers: +60 reads 60, +70 70, +75 75, +80 80, +90 90 (+-1).
     # Its window per OM splits SISN0 from SISN1 where the IR boxes alone could not: a +70/+75 bevel reads
     # IR1 <= 100 mm at IR0 40..48 mm, inside OM 2's box, as a +80..+90 wall does a little farther out.
+    # The split is at 79.5 deg, not the paper's 90, where the two sequences measured best (10 trials each):
+    # SISN1 crosses +76 9/10 and +78 7..8/10 but collides in its reach from +79 on; SISN0 crosses +79 5/10,
+    # +80..+90 10/10, and +76..+78 0..1/10 (its hind foot comes down into the corner). At 77.5 deg +77 and
+    # +78 crossed 2/10 and 1/10.
     mose_ir1_above_ir0_mm: float = field(
         default=10.0,
         metadata=_m("height of IR1's origin above IR0's on the obstacle module", "mm", min=-100.0, max=100.0),
     )
-    om2_bend_min_deg: float = _bend("OM 2 rule: bend-angle neuron lower bound", 77.5)
+    om2_bend_min_deg: float = _bend("OM 2 rule: bend-angle neuron lower bound", 79.5)
     om2_bend_max_deg: float = _bend("OM 2 rule: bend-angle neuron upper bound", 180.0)
     om3_bend_min_deg: float = _bend("OM 3 rule: bend-angle neuron lower bound", 0.0)
-    om3_bend_max_deg: float = _bend("OM 3 rule: bend-angle neuron upper bound", 77.5)
+    om3_bend_max_deg: float = _bend("OM 3 rule: bend-angle neuron upper bound", 79.5)
     om4_bend_min_deg: float = _bend("OM 4 rule: bend-angle neuron lower bound", 0.0)
     om4_bend_max_deg: float = _bend("OM 4 rule: bend-angle neuron upper bound", 180.0)
     om5_bend_min_deg: float = _bend("OM 5 rule: bend-angle neuron lower bound", 0.0)

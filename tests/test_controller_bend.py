@@ -71,8 +71,8 @@ def _start(theta_deg: float, ir0_mm: float, ir2_mm: float, p: c.Params = P) -> c
     raise AssertionError("no OM started")
 
 
-@pytest.mark.parametrize("theta_deg", [70.0, 75.0])
-def test_a_70_to_75_degree_bevel_is_sisn1s_with_its_very_steep_keyframes(theta_deg: float) -> None:
+@pytest.mark.parametrize("theta_deg", [70.0, 75.0, 79.0])
+def test_a_70_to_79_degree_bevel_is_sisn1s_with_its_very_steep_keyframes(theta_deg: float) -> None:
     # IR1 reads <= 100 mm here (inside OM 2's IR box, as a wall does a little farther out): the bend
     # neuron's window, not the boxes, makes it OM 3.
     r0, r1 = readings(theta_deg, 40.0)
@@ -92,7 +92,7 @@ def test_a_60_degree_bevel_runs_sisn1s_steep_branch_and_a_45_degree_one_its_own_
     assert (st_.om, st_.branch) == (3, 0)
 
 
-@pytest.mark.parametrize("theta_deg", [85.0, 90.0])
+@pytest.mark.parametrize("theta_deg", [80.0, 85.0, 90.0])
 def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
     assert _start(theta_deg, 50.0, ir2_mm=32.0).om == 2
 
@@ -121,3 +121,20 @@ def test_the_first_branch_whose_conditions_hold_runs(tmp_path: Path) -> None:
     swapped = c.load_params(data_dir=_data_copy(tmp_path, swapped_text))
     assert [b[:2] for b in swapped.aun.branches[1]] == [(250.0, 0.0), (400.0, 67.5)]
     assert _start(75.0, 40.0, ir2_mm=25.0, p=swapped).branch == 1
+
+
+def test_sisn1s_very_steep_branch_adopts_the_measured_pose_where_its_sisn_does_not() -> None:
+    p = P
+    s20 = [i for i, n in enumerate(p.sisn.state_names) if n.startswith("sisn1.s20:")]
+    variant = p.aun.branches[1][0][2]
+    changed = np.nonzero(p.aun.adopt_branch[variant] != p.sisn.adopt)[0].tolist()
+    assert changed == s20 and p.sisn.adopt[s20[0]] == 0.0
+    assert np.array_equal(p.aun.adopt_branch[p.aun.branches[1][1][2]], p.sisn.adopt)  # the other branch
+
+
+def test_a_branch_adopting_a_state_its_sisn_lacks_is_refused_naming_it(tmp_path: Path) -> None:
+    text = (Path(c.__file__).parent / "data" / "sisn1.toml").read_text()
+    assert 'adopt_pose = ["s20"]' in text
+    bad = text.replace('adopt_pose = ["s20"]', 'adopt_pose = ["s99"]', 1)
+    with pytest.raises(WeightsError, match=r"sisn1\.toml: branch\[0\]\.adopt_pose: no state 's99'"):
+        c.load_params(data_dir=_data_copy(tmp_path, bad))

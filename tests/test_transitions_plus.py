@@ -2,10 +2,12 @@
 
 exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
-MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); an 80-degree bevel is OM 2 too and
-crossed the same way (DEV 7e), and so is an 85-degree one on a draw where lifting the hind foot peeled the
-front (DEV 7f; that a foot stays attached there is a strict xfail). A 100-degree overhang (built with
-hal.sim.with_bend, not shipped): SISN0 runs its sensed [branch] keyframes (DEV 7c). exp1-plus135 is not
+MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); a 75-degree bevel is OM 3, told from
+a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g); an 80-degree
+bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-degree one on a draw where
+lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
+100-degree overhang (built with hal.sim.with_bend, not shipped): SISN0 runs its sensed [branch] keyframes
+(DEV 7c). exp1-plus135 is not
 crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
 OM 2 starts).
 """
@@ -149,6 +151,19 @@ def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path:
     assert plain.aun.branches == ((), (), (), ())
     assert np.array_equal(plain.aun_w_in, shipped.aun_w_in)
     assert np.array_equal(plain.aun_w_rs, shipped.aun_w_rs)
+
+
+@pytest.fixture(scope="module")
+def plus75() -> dict[str, Any]:
+    # IR1 reads a 75 deg bevel inside OM 2's IR box; the bend-angle neuron makes it OM 3 (before: OM 2 and a
+    # failed wall sequence), and SISN1 runs its very steep branch (sisn1.toml DEV 7g).
+    return one_trial(bend_variant("exp1-plus45", 75.0))
+
+
+def test_a_75_degree_bevel_is_crossed_by_sisn1_and_the_robot_reaches_the_goal(plus75: dict[str, Any]) -> None:
+    assert [(t["om"], t["success"]) for t in plus75["transitions"]] == [(3, True)], plus75["failure"]
+    assert plus75["success"], plus75["failure"]
+    assert plus75["min_attached_feet"] >= 1 and plus75["interlock_refusals"] == 0
 
 
 @pytest.fixture(scope="module")

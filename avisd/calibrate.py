@@ -21,6 +21,8 @@ Rules:
   than `tail_mm` above the same filter with each dropout replaced by the channel's last reading) are left
   out of the FIT, so they cannot drag a window toward a neighbouring condition (a flange's tail reads like
   a +45 bevel farther away); they stay in the held-out evaluation, so the accuracy counts them.
+- The controller's bend-angle neuron (controller/settings.py `omK_bend_{min,max}_deg`) is not fitted: its
+  windows are kept as configured, and the evaluation applies them as the daemon does (a fourth feature).
 - Held-out accuracy uses a seeded split of contiguous blocks of ticks, stratified by condition (neighbouring
   ticks are nearly identical, so a per-tick split would flatter the fit).
 - Pure functions; printing and files live in avisd/commands/calibrate.py, the figure in avisd/plot.py.
@@ -41,6 +43,7 @@ import tomli_w
 from numpy.typing import NDArray
 
 from avisd.telemetry import load as load_recording
+from controller.core import bend_deg
 from controller.settings import ControllerSettings
 
 OMS: tuple[int, ...] = (2, 3, 4, 5)  # rule rows in test order
@@ -71,7 +74,7 @@ _FILTERED_PATTERNS = (
 )
 
 Window = tuple[float, float]
-Box = tuple[Window, Window, Window]
+Box = tuple[Window, ...]  # one window per feature: filtered IR0, IR1, IR2 (and the bend, when evaluating)
 
 
 def canonical_condition(name: str) -> str:
@@ -558,9 +561,15 @@ def calibrate(
         dropout=(base.mose_ir_lp_gain, base.mose_persist_ticks) if dropout_aware else None,
     )
     settings = apply_windows(base, windows)
-    # Evaluate the rounded table, exactly as the daemon will use it.
-    table: dict[int, Box] = {k: (w[0], w[1], w[2]) for k, w in zip(OMS, settings.mose_windows(), strict=True)}
-    pred = classify(table, samples.x)
+    # Evaluate the rounded table, exactly as the daemon will use it: with the bend-angle neuron's windows
+    # (configured, not fitted here) as a fourth feature.
+    none, dz = base.mose_none_mm, base.mose_ir1_above_ir0_mm
+    bend = np.array([bend_deg(float(a), float(b), none, dz) for a, b in samples.x[:, :2]], dtype=np.float64)
+    table: dict[int, Box] = {
+        k: (w[0], w[1], w[2], bw)
+        for k, w, bw in zip(OMS, settings.mose_windows(), settings.mose_bend_windows(), strict=True)
+    }
+    pred = classify(table, np.column_stack((samples.x, bend)))
     conds = tuple(c for c in CONDITIONS if c in set(samples.condition.tolist()))
     confusion = np.zeros((len(conds), 5), dtype=np.int64)
     for i, c in enumerate(conds):

@@ -112,7 +112,7 @@ def initial_state(params: Params, joint_rad: NDArray[np.float64]) -> State:
     )
 
 
-def _bend_deg(l0_mm: float, l1_mm: float, none_mm: float, ir1_above_ir0_mm: float) -> float:
+def bend_deg(l0_mm: float, l1_mm: float, none_mm: float, ir1_above_ir0_mm: float) -> float:
     """The bend-angle neuron: the slope (deg, in the front sole's frame) of the line through the points where
     IR0 (forward) and IR1 (45 deg up, ir1_above_ir0_mm higher) meet the surface ahead; 0 when either sees
     nothing (a surface below 45 deg never meets IR1)."""
@@ -160,7 +160,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     else:
         l0, l1, l2 = raw[0], raw[1], raw[2]
         lp3, lp4 = raw[3], raw[4]
-    bend = _bend_deg(l0, l1, none, s.mose_ir1_above_ir0_mm)
+    bend = bend_deg(l0, l1, none, s.mose_ir1_above_ir0_mm)
     om = state.om
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
     both_hold = front_holds and hind_holds
@@ -204,8 +204,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     entering = state.om == 1 and om != 1
     # A SISN's sensed branch (sisnK.toml [branch], e.g. SISN0's overhang keyframes) is chosen once, from the
     # filtered IR1 - IR0 and the bend-angle neuron on the tick MoSe enables it (the first branch whose
-    # conditions hold), and held
-    # until MoSe releases the SISN.
+    # conditions hold), and held until MoSe releases the SISN.
     if entering:
         conds = params.aun.branches[om - 2]
         branch = next((i + 1 for i, (mx, bmin, _) in enumerate(conds) if l1 - l0 <= mx and bend >= bmin), 0)

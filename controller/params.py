@@ -545,7 +545,7 @@ def _aun(
     # W_E_rs override that SISN's own tables on top (issue 5: SISN0's overhang keyframes).
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
-    branch_max: list[list[tuple[float, float]]] = [[], [], [], []]  # (ir1 - ir0 max mm, bend min deg)
+    branch_cond: list[list[tuple[float, float]]] = [[], [], [], []]  # (ir1 - ir0 max mm, bend min deg)
     branch_where: list[list[str]] = [[], [], [], []]  # "branch" or "branch[i]", for messages
     adopt_branch: list[FloatArray] = []  # per branch variant, in variant order
     for kk, sf in enumerate(sisn_files):
@@ -566,7 +566,7 @@ def _aun(
             key = f"{at}.ir1_minus_ir0_max_mm"
             mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
             bmin = sf.num(br.get("bend_min_deg", 0.0), f"{at}.bend_min_deg", 0.0, 180.0)
-            branch_max[kk].append((mx, bmin))
+            branch_cond[kk].append((mx, bmin))
             ad = sisn.adopt.copy()
             names = br.get("adopt_pose", [])
             if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
@@ -668,7 +668,7 @@ def _aun(
         au4=slice(s4, s4 + 8),
         modes=modes,
         branches=tuple(
-            tuple((*cond, sel - N_SISN_SEL) for cond, sel in zip(branch_max[k], branch_sel[k], strict=True))
+            tuple((*cond, sel - N_SISN_SEL) for cond, sel in zip(branch_cond[k], branch_sel[k], strict=True))
             for k in range(4)
         ),
         adopt_branch=np.array(adopt_branch).reshape(len(adopt_branch), len(sisn.adopt)),

@@ -6,18 +6,17 @@ Rules:
 - Units are in the names; "ticks" are control ticks (the paper's 30 Hz loop).
 - `validate()` only does cross-field checks and raises ValueError("key: message").
 - The MoSe rule table is a fixed structure (one row per OM 2..5, one [min, max] window per filtered
-  IR0/IR1/IR2) whose thresholds are data here; a raw 0 ("nothing detected") enters the filter as
-  `mose_none_mm` (the sensor's range), so a window [mose_none_mm, mose_none_mm] means "must see
-  nothing" and [0, mose_none_mm] means "don't care". Rows are tested in the order OM 2, 3, 4, 5; the
-  first that matches wins (so OM 3's +45 cue beats OM 5 where both could match). A row must hold for
+  IR0/IR1/IR2 and one on the bend-angle neuron) whose thresholds are data here; a raw 0 ("nothing detected")
+  enters the filter as `mose_none_mm` (the sensor's range), so a window [mose_none_mm, mose_none_mm] means
+  "must see nothing" and [0, mose_none_mm] means "don't care". Rows are tested in the order OM 2, 3, 4, 5;
+  the first that matches wins (so OM 3's +45 cue beats OM 5 where both could match). A row must hold for
   mose_persist_ticks and MoSe switches only in double support. Two extra MoSe neurons, both documented at
   their fields: a slow-down neuron (filtered IR0 < mose_near_mm: LoCo's SP = sp_near, shorter steps, so a
-  stance falls inside every window) and an OM 5 arm latch (OM 5 matched nearer than mose_backoff_mm:
-  armed at once, double support or not; LoCo backs off at SP = -sp_near until IR0 has read
-  mose_backoff_mm for the persistence time, then OM 5 starts in double support); with mose_arm_om4 an
-  OM 4 rule that held outside double support arms OM 4 the same way, LoCo stopping (SP = 0) instead
-  (mose_arm_om2 does the same for OM 2). The
-  defaults are fitted in the MuJoCo world (issue 5); refit them from recordings of the real robot
+  stance falls inside every window) and an OM 5 arm latch (OM 5 matched nearer than mose_backoff_mm: armed
+  at once, double support or not; LoCo backs off at SP = -sp_near until IR0 has read mose_backoff_mm for the
+  persistence time, then OM 5 starts in double support); with mose_arm_om4 an OM 4 rule that held outside
+  double support arms OM 4 the same way, LoCo stopping (SP = 0) instead (mose_arm_om2 does the same for OM
+  2). The defaults are fitted in the MuJoCo world (issue 5); refit them from recordings of the real robot
   (`avisd calibrate`) before trusting OM 2..5 there.
 - Geometry defaults match the simulated robot (hal/sim); replace them with CAD values for the real robot.
 """

@@ -49,8 +49,13 @@ def _synthetic(seed: int = 1, n: int = 600) -> list[tuple[str, np.ndarray]]:
     return [(c, _cluster(rng, spec, n)) for c, spec in TRUTH.items()]
 
 
+# The synthetic clusters are boxes, not geometry: their IR0/IR1 pairs need not read a slope, so the
+# bend-angle neuron's windows (which the evaluation applies, as the daemon does) are opened for them.
+OPEN_BEND = replace(ControllerSettings(), om2_bend_min_deg=0.0, om3_bend_max_deg=180.0)
+
+
 def test_fit_recovers_known_thresholds_with_98_percent_held_out_accuracy() -> None:
-    cal = calibrate(samples_from_arrays(_synthetic()), seed=0)
+    cal = calibrate(samples_from_arrays(_synthetic()), seed=0, base=OPEN_BEND)
     assert cal.test_accuracy >= 0.98
     w = cal.windows
     assert 40.0 < w[3][2][1] < 50.0  # +45: IR2 closer than every other condition's
@@ -64,7 +69,16 @@ def test_fit_generalises_to_fresh_samples_of_the_same_conditions() -> None:
     cal = calibrate(samples_from_arrays(_synthetic(seed=1)), seed=0)
     fresh = samples_from_arrays(_synthetic(seed=7))
     table = dict(zip((2, 3, 4, 5), cal.settings.mose_windows(), strict=True))
-    assert (classify(table, fresh.x) == fresh.om).mean() >= 0.98  # type: ignore[arg-type]
+    assert (classify(table, fresh.x) == fresh.om).mean() >= 0.98
+
+
+def test_the_held_out_accuracy_is_the_daemons_with_the_bend_windows_applied() -> None:
+    # Synthetic "plus90" pairs such as IR0 60 / IR1 180 mm read a 64 deg slope: the daemon's OM 2 rule
+    # (bend >= 79.5) refuses them, and so must the evaluation.
+    samples = samples_from_arrays(_synthetic())
+    opened, shipped = calibrate(samples, seed=0, base=OPEN_BEND), calibrate(samples, seed=0)
+    assert opened.windows == shipped.windows  # the fit itself does not see the bend
+    assert shipped.test_accuracy < opened.test_accuracy - 0.01
 
 
 def test_a_few_dropout_tails_do_not_drag_a_boundary_toward_the_next_condition() -> None:

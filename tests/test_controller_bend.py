@@ -15,7 +15,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import controller as c
-from controller.core import _bend_deg
+from controller.core import bend_deg
 from controller.params import WeightsError
 
 P = c.load_params()
@@ -38,13 +38,13 @@ def test_the_bend_neuron_reads_the_slope_both_rays_meet(theta_deg: float, ir0_mm
     r0, r1 = readings(theta_deg, ir0_mm)
     if not 0.0 < r1 < P.settings.mose_none_mm:
         return  # IR1 does not meet this plane within its range
-    assert _bend_deg(r0, r1, P.settings.mose_none_mm, DZ_MM) == pytest.approx(theta_deg, abs=1e-6)
+    assert bend_deg(r0, r1, P.settings.mose_none_mm, DZ_MM) == pytest.approx(theta_deg, abs=1e-6)
 
 
 def test_the_bend_neuron_reads_0_when_either_ray_sees_nothing() -> None:
     none = P.settings.mose_none_mm
-    assert _bend_deg(40.0, none, none, DZ_MM) == 0.0  # a +45 bevel never meets IR1
-    assert _bend_deg(none, 60.0, none, DZ_MM) == 0.0
+    assert bend_deg(40.0, none, none, DZ_MM) == 0.0  # a +45 bevel never meets IR1
+    assert bend_deg(none, 60.0, none, DZ_MM) == 0.0
 
 
 def _double_support(p: c.Params, ir0_mm: float, ir1_mm: float, ir2_mm: float) -> c.Obs:

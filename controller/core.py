@@ -122,13 +122,6 @@ def bend_deg(l0_mm: float, l1_mm: float, none_mm: float, ir1_above_ir0_mm: float
     return math.degrees(math.atan2(ir1_above_ir0_mm + r1, r1 - l0_mm))
 
 
-def _adopt_flags(params: Params, om: int, branch: int) -> FloatArray:
-    """Per flat SISN state: 1 where turning on adopts the measured pose (the running branch's, if any)."""
-    if branch:
-        return params.aun.adopt_branch[params.aun.branches[om - 2][branch - 1][2]]
-    return params.sisn.adopt
-
-
 def _sign_db(x: float, db: float) -> float:
     return 1.0 if x > db else (-1.0 if x < -db else 0.0)
 
@@ -219,7 +212,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # peeled at the next front release (exp1-plus90 seed 0 trial 9). The twist stays until the next
     # transition: each step then lands the free foot in the relative pose both feet were seated in.
     tw_max = s.loco_keep_twist_max_rad
-    twist = max(-tw_max, min(tw_max, float(state.mn[3]) - float(lp.home[3]))) if leaving else state.twist
+    twist = _clip(float(state.mn[3]) - float(lp.home[3]), tw_max) if leaving else state.twist
 
     # ---------------------------------------------------------------- LoCo
     # SPN speed target: sp_crawl, or sp_near while MoSe sees something ahead (shorter steps, so a stance
@@ -296,11 +289,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # hind foot off the 45-degree incline after SISN1 (exp2-pipeline seed 0 trials 5, 8, 9, narrow dead band).
     roll_db = deadband(roll, s.spn_roll_deadband_rad)
     an = s.an_leak * state.an + s.an_gain * roll_db if om == 1 and refractory == 0 else 0.0
-    an = max(-s.an_limit_rad, min(s.an_limit_rad, an))
+    an = _clip(an, s.an_limit_rad)
     u = 0.5 * (x1 + 1.0)
     yaw = -an * (1.0 - u) if an > 0.0 else an * u  # M0; M5 = -M0 keeps the front foot along the pipe
     bump = swing_lift(x2, s.em_overlap, 1.0)  # +0..1 while the front swings, -0..1 while the hind swings
-    m3 = max(-s.m3_limit_rad, min(s.m3_limit_rad, s.m3_gain * roll_db * bump))
+    m3 = _clip(s.m3_gain * roll_db * bump, s.m3_limit_rad)
     blend = min(1.0, (0.0 if leaving else state.blend) + 1.0 / s.start_blend_ticks)
     home = lp.home
 
@@ -334,12 +327,16 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     o_new = state.sisn_o + sp.alpha * (s_new - state.sisn_o)
 
     # ---------------------------------------------------------------- AUN
+    sel = om - 2 if om >= 2 else 4
+    # The running SISN's sensed branch (its W_D / W_E^rs variant and adopt flags), if any.
+    variant = ap.branches[sel][branch - 1][2] if branch else -1
+    adopt = ap.adopt_branch[variant] if branch else sp.adopt
     if entering:  # AU3 integrators start from the last motor command (neural.md 6.8)
         au_prev = au_prev.copy()
         au_prev[0, ap.au3_motor] = state.mn
         au_prev[0, ap.au3_em] = (1.0 if state.em[0] else 0.0, 1.0 if state.em[1] else 0.0)
         au_prev[1, ap.au3_motor.start : ap.au3_em.stop] = 0.0
-    elif om != 1 and (_adopt_flags(params, om, branch) * s_new * (1.0 - s_prev)).any():
+    elif om != 1 and (adopt * s_new * (1.0 - s_prev)).any():
         # DEV (sisnK.toml adopt_pose): a state that turns on with adopt_pose stores the MEASURED pose in the
         # AU3 memory (paper III-C3: AU3 "stores the final motor position ... as the initial position in the
         # next state"). After a foot was pressed onto the pipe, the command then equals the pose the pipe
@@ -348,11 +345,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         au_prev[0, ap.au3_motor] = np.minimum(
             np.maximum(np.asarray(obs.joint_rad, dtype=np.float64), params.joint_min), params.joint_max
         )
-    sel = om - 2 if om >= 2 else 4
     w_in, w_rs = params.aun_w_in[sel], params.aun_w_rs[sel]
     if branch:  # the running SISN's sensed [branch] keyframes
-        v = ap.branches[sel][branch - 1][2]
-        w_in, w_rs = ap.w_in_branch[v], ap.w_rs_branch[v]
+        w_in, w_rs = ap.w_in_branch[variant], ap.w_rs_branch[variant]
     z = np.concatenate((s_new, au_prev.ravel()))
     ai_en = w_in @ z
     n_units = ap.units.n
@@ -527,8 +522,8 @@ def _terrain_wait(
 
 def _tip(s: ControllerSettings, lp: LoCoParams, t: Terrain, foot: int, toe_minus_heel_mm: float) -> Terrain:
     """Tip the landing foot about its own sole: toe farther than heel tips it toe down."""
-    tip = s.terrain_pitch_rate_rad * max(
-        -1.0, min(1.0, deadband(toe_minus_heel_mm, s.terrain_ir_deadband_mm) / s.terrain_ir_full_mm)
+    tip = s.terrain_pitch_rate_rad * _clip(
+        deadband(toe_minus_heel_mm, s.terrain_ir_deadband_mm) / s.terrain_ir_full_mm, 1.0
     )
     lim = s.terrain_pitch_max_rad
     if foot == 1:
@@ -639,7 +634,7 @@ def _terrain_track(
     dx = t.dx
     if free[0] or free[1]:
         r = s.terrain_dx_rate_m
-        dx += max(-r, min(r, dx_goal - dx))
+        dx += _clip(dx_goal - dx, r)
     t = replace(t, dx=dx, dx_goal=dx_goal)
     if t.theta != 0.0:
         d = d_cpg + t.dx

@@ -27,9 +27,9 @@ class Terrain:
     dx: spacing offset added to the CPG's (m), dx_goal: where dx goes while a foot swings; dz / pitch: the
     relative pose's offsets from the model (m, rad: a straight fit's residue, a waiting foot's tip);
     bridge: ticks a waiting foot was stuck (touching at toe and heel, or its press blocked); restep: the tick
-    of its new step (0 = none); landing: the foot
-    in a touch-down wait (0 none, 1 front, 2 hind), wait: its ticks, toe_mm / heel_mm: its filtered toe and
-    heel IRs; fresh: a wait has just ended, so the next seated tick fits the model to the measured pose.
+    of its new step (0 = none); landing: the foot in a touch-down wait (0 none, 1 front, 2 hind), wait: its
+    ticks, toe_mm / heel_mm: its filtered toe and heel IRs; fresh: a wait has just ended, so the next seated
+    tick fits the model to the measured pose.
     """
 
     theta: float = 0.0

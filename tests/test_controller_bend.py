@@ -97,6 +97,18 @@ def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
     assert _start(theta_deg, 50.0, ir2_mm=32.0).om == 2
 
 
+@pytest.mark.parametrize(
+    ("theta_deg", "branch"),
+    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 2), (95.0, 2), (100.0, 2), (102.0, 1), (110.0, 1), (135.0, 1)],
+)
+def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_bend(
+    theta_deg: float, branch: int
+) -> None:
+    # sisn0.toml DEV 7h: the overhang branch from 101 deg, the leaning wall's from 92.5, else the wall's own.
+    st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
+    assert (st_.om, st_.branch) == (2, branch)
+
+
 def _data_copy(tmp_path: Path, sisn1_text: str) -> Path:
     data = Path(c.__file__).parent / "data"
     for f in data.glob("*.toml"):

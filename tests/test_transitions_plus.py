@@ -5,9 +5,9 @@ not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the rob
 MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); a 75-degree bevel is OM 3, told from
 a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g); an 80-degree
 bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-degree one on a draw where
-lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
-100-degree overhang (built with hal.sim.with_bend, not shipped): SISN0 runs its sensed [branch] keyframes
-(DEV 7c). exp1-plus135 is not
+lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). On
+a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
+leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is not
 crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
 OM 2 starts).
 """
@@ -113,32 +113,6 @@ def test_the_85_degree_crossing_keeps_a_foot_attached_at_every_tick(plus85: dict
     assert plus85["min_attached_feet"] >= 1
 
 
-def _om2_start(ir1_mm: float) -> c.State:
-    """Feed MoSe an OM 2 reading (IR0 40 mm, IR1 as given) in double support until OM 2 starts."""
-    p = c.load_params()
-    st = c.initial_state(p, np.array(p.joint_home))
-    o = c.Obs(
-        ir_mm=np.array([40.0, ir1_mm, 35.0, 4.0, 4.0, 4.0, 4.0]),
-        steel=np.array([1.0, 1.0]),
-        roll_rad=0.0,
-        joint_rad=np.array(p.joint_home),
-        magnet_on=(True, True),
-    )
-    for _ in range(p.settings.mose_persist_ticks + 5):
-        st, _, _ = c.step(p, st, o)
-        if st.om == 2:
-            return st
-    raise AssertionError("OM 2 did not start")
-
-
-def test_sisn0_runs_its_wall_keyframes_when_ir1_reads_a_wall() -> None:
-    assert not _om2_start(ir1_mm=62.0).branch  # IR1 - IR0 = 22 mm: a +90 wall reads 20..25
-
-
-def test_sisn0_runs_its_overhang_branch_when_ir1_reads_a_wall_leaning_back() -> None:
-    assert _om2_start(ir1_mm=48.0).branch  # IR1 - IR0 = 8 mm: a +100 overhang reads 7..10
-
-
 def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path: Path) -> None:
     data = Path(c.__file__).parent / "data"
     for f in data.glob("*.toml"):  # every SISN with a [branch] table or tables (sisn0, sisn1) loses them
@@ -166,6 +140,15 @@ def test_a_75_degree_bevel_is_crossed_by_sisn1_and_the_robot_reaches_the_goal(pl
     assert plus75["min_attached_feet"] >= 1 and plus75["interlock_refusals"] == 0
 
 
+def test_a_95_degree_wall_leaning_over_the_robot_is_crossed_by_sisn0s_leaning_wall_branch() -> None:
+    # The wall's keyframes drove the front housing into a +95 wall in the reach (sisn0.s8), and the overhang
+    # branch's fold stuck (0/20 each); the leaning wall's branch contracts the hind to 0.235 m (DEV 7h).
+    trial = one_trial(bend_variant("exp1-plus90", 95.0))
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
 @pytest.fixture(scope="module")
 def plus100() -> dict[str, Any]:
     return one_trial(bend_variant("exp1-plus90", 100.0))
@@ -179,6 +162,13 @@ def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str,
     assert [(t["om"], t["success"]) for t in plus100["transitions"]] == [(2, True)]
     assert plus100["min_attached_feet"] >= 1
     assert plus100["interlock_refusals"] == 0
+
+
+def test_a_103_degree_overhang_is_crossed_by_sisn0s_overhang_branch() -> None:
+    trial = one_trial(bend_variant("exp1-plus90", 103.0))
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
 
 
 def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it() -> None:

@@ -11,11 +11,13 @@ Rules:
   magnet is on (obs.magnet_on, as driven after the last tick's interlock) AND its inductive sensor reports
   steel, so every switch has double support and a foot that did not land is never relied on. In OM 1
   the CPG waits in the double-support window until that holds (touch-down wait), pressing that foot down.
-- LoCo's pipe model (controller/terrain.py, ControllerSettings terrain_*) only acts after a touch-down
-  wait: the waiting foot is tipped by its toe/heel IRs, steps again if it is stuck, and once it holds the
-  gait waits for it to lie flat; the next seated pose then fits a one-bend pipe that later swings follow.
-  A run without a wait (every shipped scenario's nominal crossings) keeps State.terrain at STRAIGHT and
-  commands exactly the straight-pipe IK.
+- LoCo's pipe model (controller/terrain.py, ControllerSettings terrain_*) acts after a touch-down wait
+  (the waiting foot is tipped by its toe/heel IRs, steps again if it is stuck, and once it holds the gait
+  waits for it to lie flat; the next seated pose then fits a one-bend pipe that later swings follow), or
+  when the low bend-angle neuron (IR0 and IR2) reads a gentle concave bend ahead in double support: the
+  model is then primed with that bend before the front foot reaches it, and MoSe fires no rule until LoCo
+  has crossed it. A run with neither (every shipped scenario's nominal crossings) keeps State.terrain at
+  STRAIGHT and commands exactly the straight-pipe IK.
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 
@@ -70,6 +72,7 @@ class State:
     branch: int = 0  # the running SISN's sensed branch, 1-based (0: its own keyframes), latched at its start
     twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
     terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
+    prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -122,6 +125,24 @@ def bend_deg(l0_mm: float, l1_mm: float, none_mm: float, ir1_above_ir0_mm: float
     return math.degrees(math.atan2(ir1_above_ir0_mm + r1, r1 - l0_mm))
 
 
+def bend_low_deg(l0_mm: float, l2_mm: float, none_mm: float, ir2_below_ir0_mm: float) -> float:
+    """The low bend-angle neuron: the slope (deg, in the front sole's frame) of the line through the points
+    where IR0 (forward) and IR2 (45 deg down, ir2_below_ir0_mm lower) meet the surface ahead; 0 when either
+    sees nothing. It reads the bend only while IR2 meets the new pipe (it reads short of the flat pipe)."""
+    if l0_mm >= none_mm or l2_mm >= none_mm:
+        return 0.0
+    r2 = l2_mm * _COS45
+    return math.degrees(math.atan2(ir2_below_ir0_mm + r2, l0_mm - r2))
+
+
+def corner_ahead_m(l2_mm: float, bend_low: float, s: ControllerSettings) -> float:
+    """Where the bend the low neuron reads lies, ahead of the front sole's centre (m, along that sole): the
+    line at bend_low through IR2's point, met with the sole plane."""
+    r2 = l2_mm * _COS45
+    above_mm = s.mose_ir0_height_mm - s.mose_ir2_below_ir0_mm - r2
+    return s.mose_ir0_ahead_m + (r2 - above_mm / math.tan(math.radians(bend_low))) / 1000.0
+
+
 def _sign_db(x: float, db: float) -> float:
     return 1.0 if x > db else (-1.0 if x < -db else 0.0)
 
@@ -154,6 +175,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         l0, l1, l2 = raw[0], raw[1], raw[2]
         lp3, lp4 = raw[3], raw[4]
     bend = bend_deg(l0, l1, none, s.mose_ir1_above_ir0_mm)
+    bend_low = bend_low_deg(l0, l2, none, s.mose_ir2_below_ir0_mm)
+    # A gentle concave bend ahead that LoCo's pipe model may be primed with (below): IR2 meets the new pipe.
+    sees_bend = (
+        l2 <= s.terrain_prime_ir2_max_mm and s.terrain_prime_min_deg <= bend_low <= s.terrain_prime_max_deg
+    )
     om = state.om
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
     both_hold = front_holds and hind_holds
@@ -173,7 +199,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     elif om == 1:
         refractory = refractory - 1 if refractory > 0 else 0
         new_cand = 0
-        for r, (rule, (ab, bb)) in enumerate(zip(params.mose_rules, params.mose_bend_rules, strict=True)):
+        # A gentle bend LoCo's pipe model is primed with, or may be (below), is LoCo's to cross: no rule fires
+        # meanwhile (at +30 OM 3's rule, IR0 <= 75 with IR2 <= 30.5, holds where the prime does).
+        gentle = state.terrain.primed or sees_bend
+        rules = () if gentle else zip(params.mose_rules, params.mose_bend_rules, strict=True)
+        for r, (rule, (ab, bb)) in enumerate(rules):
             (a0, b0), (a1, b1), (a2, b2) = rule
             if a0 <= l0 <= b0 and a1 <= l1 <= b1 and a2 <= l2 <= b2 and ab <= bend <= bb:
                 new_cand = r + 2
@@ -260,6 +290,31 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # near an obstacle still clear the pipe).
     sp_lift = min(s.sp_crawl, s.sp_near) if s.sp_near > 0.0 else s.sp_crawl
     d_cpg = lp.d0_m + s.stride_gain_m * v
+    # Primed from the frontal IRs (DEV, issue 5: gentle concave bends): the low bend neuron has read a bend
+    # ahead with IR2 meeting it for terrain_prime_persist_ticks (never within MoSe's refractory time after a
+    # transition: a foot just seated by a SISN may sit nose down, and IR2 then reads short of the flat pipe,
+    # seen after SISN3 in exp2-pipeline), so in double support the pipe model takes that bend before the
+    # front foot steps onto it (it bridged a +15 corner, IND0 off, and M2 overloaded pressing it).
+    prime_count = state.prime_count + 1 if om == 1 and refractory == 0 and sees_bend else 0
+    if (
+        prime_count >= s.terrain_prime_persist_ticks
+        and not leaving
+        and both_hold
+        and terrain.theta == 0.0
+        and terrain.landing == 0
+    ):
+        a_f = -corner_ahead_m(l2, bend_low, s)
+        if a_f <= -s.terrain_prime_front_clear_m:
+            (x_m, _, _), _ = _front_poses(s, lp, obs.joint_rad, state.mn)
+            dx = _clip(x_m - d_cpg, s.terrain_dx_max_m)
+            terrain = Terrain(
+                theta=math.radians(bend_low),
+                a_hind=a_f - d_cpg - dx,
+                a_front=a_f,
+                dx=dx,
+                dx_goal=dx,
+                primed=True,
+            )
     if om == 1 and not leaving:
         free = (not fr and hind_holds, not hr and front_holds)  # that foot's magnet goes off this tick
         lift_off = (free[0] and state.em[0], free[1] and state.em[1])
@@ -391,6 +446,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 l1,
                 l2,
                 bend,
+                bend_low,
                 float(om),
                 speed,
                 roll,
@@ -443,6 +499,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         branch=branch,
         twist=twist,
         terrain=terrain,
+        prime_count=prime_count,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)
 
@@ -589,7 +646,10 @@ def _terrain_track(
     if t == STRAIGHT:  # the nominal case: nothing known, nothing to do (and no FK on the hot path)
         return t, False
     refit = False
-    if seated and (t.fresh or t.theta != 0.0):
+    # A primed bend still ahead of both feet is not refitted: their seated pose is that of a straight pipe
+    # and says nothing about it (refitting it there lost the bend, and the front foot stepped onto it).
+    ahead = t.primed and t.a_front <= 0.0
+    if seated and (t.fresh or (t.theta != 0.0 and not ahead)):
         (x_m, z_m, p_m), (x_c, z_c, p_c) = _front_poses(s, lp, joint_rad, mn)
         db_m, db_rad = s.terrain_dz_deadband_m, s.terrain_pitch_deadband_rad
         off = abs(x_m - x_c) > db_m or abs(z_m - z_c) > db_m or abs(p_m - p_c) > db_rad
@@ -600,7 +660,7 @@ def _terrain_track(
             if (
                 bend is not None
                 and abs(bend[0]) <= s.terrain_pitch_max_rad
-                and abs(bend[2] - bend[1] - d_cpg) <= lim_x
+                and abs(bend[2] - bend[1] - d_cpg) <= lim_x + s.terrain_fit_slack_m
             ):
                 theta, a_h, a_f = bend
                 dx = (a_f - a_h) - d_cpg

@@ -136,9 +136,23 @@ class ControllerSettings:
     # SISN1 crosses +76 9/10 and +78 7..8/10 but collides in its reach from +79 on; SISN0 crosses +79 5/10,
     # +80..+90 10/10, and +76..+78 0..1/10 (its hind foot comes down into the corner). At 77.5 deg +77 and
     # +78 crossed 2/10 and 1/10.
+    # The low bend-angle neuron (mose.bend_low_deg) is the same slope through IR0's and IR2's points (IR2
+    # looks 45 deg down from mose_ir2_below_ir0_mm lower): atan2(dz2 + r2 cos 45, r0 - r2 cos 45). It reads
+    # the bend only while IR2 meets the new pipe; LoCo's pipe model uses it (terrain_prime_*, below).
     mose_ir1_above_ir0_mm: float = field(
         default=10.0,
         metadata=_m("height of IR1's origin above IR0's on the obstacle module", "mm", min=-100.0, max=100.0),
+    )
+    mose_ir2_below_ir0_mm: float = field(
+        default=10.0,
+        metadata=_m("depth of IR2's origin below IR0's on the obstacle module", "mm", min=-100.0, max=100.0),
+    )
+    mose_ir0_height_mm: float = field(
+        default=35.0, metadata=_m("height of IR0's origin above the front sole", "mm", min=0.0, max=200.0)
+    )
+    mose_ir0_ahead_m: float = field(
+        default=0.07,
+        metadata=_m("IR0's origin ahead of the front sole's centre, along the sole", "m", min=0.0, max=0.3),
     )
     om2_bend_min_deg: float = _bend("OM 2 rule: bend-angle neuron lower bound", 79.5)
     om2_bend_max_deg: float = _bend("OM 2 rule: bend-angle neuron upper bound", 180.0)
@@ -258,6 +272,25 @@ class ControllerSettings:
     # the present joints) is fitted to one bend between the feet, which later swings follow. Runs without a
     # wait never use any of this (a straight pipe's pose differs from the command by at most 3.2 mm and
     # 0.01 rad, seed 0, 60 s; fitting in every double support lost shipped trials).
+    # Primed (DEV, issue 5, session 10): in double support with the model empty, when the filtered IR2 reads
+    # at most terrain_prime_ir2_max_mm (it meets the new pipe, a flat pipe reads ~33) and the low bend-angle
+    # neuron (mose.bend_low_deg, the slope through IR0's and IR2's points) reads terrain_prime_min_deg..
+    # max_deg, the model takes that bend where the line through IR2's point meets the sole plane, if the
+    # front sole's centre is still at least terrain_prime_front_clear_m before it. The landings then step
+    # clear of the bend (terrain_clear_m), as after a fit. Why: at +15 the front foot landed bridging the
+    # corner (IND0 off) and the press overloaded M2 (2/10), and from +20 MoSe started SISN1, whose reach is
+    # pitched for 45 deg (0/10). The sim reads +15 as 14.5..15.6 and the bend within ~1 cm. A primed bend
+    # ahead of both feet is not refitted (their seated pose is a straight pipe's), and MoSe fires no rule
+    # while the model is primed or the low neuron sees such a bend (else +30 started SISN1 first, 0/10).
+    # Below 7.5 deg the corner from the pair is too uncertain (~16 mm per degree at 5 deg); above 34 the
+    # model's pitch limit (terrain_pitch_max_rad) is reached and SISN1 runs. The prime waits for
+    # terrain_prime_persist_ticks readings in a row outside MoSe's refractory time, with IR2 <= 28 mm: at 30
+    # mm and with neither guard, exp2-pipeline's SISN3 left the front foot nose-down past the flange, IR2
+    # read 28, and the false prime overloaded M2 (0/4 got past it; with the guards 4/4 reach the +135).
+    # Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json, seeds 0 and 1; before =
+    # 18ab754): +10 9/10 and 9/10 (7/10), +12 9/10, +15 10/10 and 7/10 (2/10), +20 and +25 10/10 each
+    # (0/3), +30 10/10 and 9/10 (0/3), +33 1/10, +35 0/10, +38 6/10, +40 10/10 (SISN1); +5, -5, -10,
+    # +60, +80 and the shipped exp1 scenarios unchanged.
     terrain_pitch_rate_rad: float = field(
         default=0.004,
         metadata=_m(
@@ -336,9 +369,44 @@ class ControllerSettings:
     terrain_restep_lift_m: float = field(
         default=0.01, metadata=_m("how far that step lifts the foot", "m", min=0.0, max=0.05)
     )
+    terrain_prime_min_deg: float = field(
+        default=7.5,
+        metadata=_m("the low bend neuron primes LoCo's pipe model from this bend", "deg", min=0.0, max=90.0),
+    )
+    terrain_prime_max_deg: float = field(
+        default=34.0,
+        metadata=_m("the low bend neuron primes LoCo's pipe model up to this bend", "deg", min=0.0, max=90.0),
+    )
+    terrain_prime_ir2_max_mm: float = field(
+        default=28.0,
+        metadata=_m(
+            "filtered IR2 at most this (it meets the new pipe) for a prime", "mm", min=0.0, max=400.0
+        ),
+    )
+    terrain_prime_persist_ticks: int = field(
+        default=10,
+        metadata=_m(
+            "ticks in a row the low bend neuron must read a bend before a prime", "ticks", min=1, max=600
+        ),
+    )
+    terrain_prime_front_clear_m: float = field(
+        default=0.045,
+        metadata=_m(
+            "a prime needs the front sole centre at least this far before the bend", "m", min=0.0, max=0.2
+        ),
+    )
     terrain_dx_max_m: float = field(
         default=0.06,
         metadata=_m("largest spacing offset new steps and moved landings may take", "m", min=0.0, max=0.2),
+    )
+    terrain_fit_slack_m: float = field(
+        default=0.02,
+        metadata=_m(
+            "a bend fit may put the feet this much farther from the CPG's spacing than terrain_dx_max_m",
+            "m",
+            min=0.0,
+            max=0.1,
+        ),
     )
     terrain_dz_max_m: float = field(
         default=0.05,

@@ -29,7 +29,8 @@ class Terrain:
     bridge: ticks a waiting foot was stuck (touching at toe and heel, or its press blocked); restep: the tick
     of its new step (0 = none); landing: the foot in a touch-down wait (0 none, 1 front, 2 hind), wait: its
     ticks, toe_mm / heel_mm: its filtered toe and heel IRs; fresh: a wait has just ended, so the next seated
-    tick fits the model to the measured pose.
+    tick fits the model to the measured pose; primed: the bend was read ahead by the frontal IRs (MoSe
+    leaves it to LoCo).
     """
 
     theta: float = 0.0
@@ -46,6 +47,7 @@ class Terrain:
     toe_mm: float = 0.0
     heel_mm: float = 0.0
     fresh: bool = False
+    primed: bool = False
 
 
 def point(a_m: float, theta_rad: float) -> tuple[float, float, float]:

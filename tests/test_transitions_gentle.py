@@ -4,6 +4,11 @@ A -5 degree bevel (exp1-minus45 with bend_deg -5, built with hal.sim.with_bend, 
 straight pipe to MoSe, so no SISN runs: the front foot lands past the crest lower than LoCo's
 straight-pipe pose puts it, and before the terrain adoption (ControllerSettings terrain_*) the touch-down
 press ran M1/M2 into Overload there (0 of 10 trials, seed 0). The draw below is one that failed.
+
+Gentle concave bends, +10 to +30 degrees (exp1-plus45 with another bend_deg): the low bend-angle neuron
+(IR0 and IR2) primes LoCo's pipe model before the front foot reaches the bend, and MoSe leaves it to LoCo.
+Before, the front foot landed bridging a +15 bend and M2 overloaded pressing it, and from +20 MoSe started
+SISN1, whose reach is pitched for 45 degrees (M1 overload in its search, 0 of 3 at +20 and +30).
 """
 
 from __future__ import annotations
@@ -31,3 +36,11 @@ def test_loco_crawls_over_a_5_degree_crest_by_itself(minus5: dict[str, Any]) -> 
 def test_the_5_degree_crest_is_crossed_with_a_foot_attached_at_every_tick(minus5: dict[str, Any]) -> None:
     assert minus5["min_attached_feet"] >= 1
     assert minus5["interlock_refusals"] == 0
+
+
+@pytest.mark.parametrize("bend", [20.0, 30.0])
+def test_loco_crosses_a_gentle_concave_bend_it_was_primed_with(bend: float) -> None:
+    trial = one_trial(bend_variant("exp1-plus45", bend), seed=0)
+    assert trial["success"], trial["failure"]
+    assert trial["transitions"] == []  # no SISN ran: LoCo crossed it
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0

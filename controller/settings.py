@@ -284,13 +284,15 @@ class ControllerSettings:
     # while the model is primed or the low neuron sees such a bend (else +30 started SISN1 first, 0/10).
     # Below 7.5 deg the corner from the pair is too uncertain (~16 mm per degree at 5 deg); above 34 the
     # model's pitch limit (terrain_pitch_max_rad) is reached and SISN1 runs. The prime waits for
-    # terrain_prime_persist_ticks readings in a row outside MoSe's refractory time, with IR2 <= 28 mm: at 30
-    # mm and with neither guard, exp2-pipeline's SISN3 left the front foot nose-down past the flange, IR2
-    # read 28, and the false prime overloaded M2 (0/4 got past it; with the guards 4/4 reach the +135).
+    # terrain_prime_persist_ticks readings in a row outside MoSe's refractory time, with IR2 <= 30 mm. With
+    # neither guard, exp2-pipeline's SISN3 left the front foot nose-down past the flange, IR2 read 28, and
+    # the false prime overloaded M2 (0/4 got past it; with the guards 4/4 reach the +135 at 28 and at 30).
+    # On a +33 bend IR2 reads 29..30 until MoSe fires: a 28 mm gate crossed it 1/10, 30 mm 14/20.
     # Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json, seeds 0 and 1; before =
-    # 18ab754): +10 9/10 and 9/10 (7/10), +12 9/10, +15 10/10 and 7/10 (2/10), +20 and +25 10/10 each
-    # (0/3), +30 10/10 and 9/10 (0/3), +33 1/10, +35 0/10, +38 6/10, +40 10/10 (SISN1); +5, -5, -10,
-    # +60, +80 and the shipped exp1 scenarios unchanged.
+    # 18ab754): +10 10/10 and 9/10 (7/10), +12 10/10, +15 10/10 and 8/10 (2/10), +20 and +25 10/10 on
+    # each seed (0/3), +30 9/10 and 10/10 (0/3), +33 7/10 and 7/10, +34 1/10 and +35 0/10 (the primed
+    # crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1); +5, -5, -10, +60, +80, straight
+    # and the shipped exp1 scenarios unchanged.
     terrain_pitch_rate_rad: float = field(
         default=0.004,
         metadata=_m(
@@ -378,7 +380,7 @@ class ControllerSettings:
         metadata=_m("the low bend neuron primes LoCo's pipe model up to this bend", "deg", min=0.0, max=90.0),
     )
     terrain_prime_ir2_max_mm: float = field(
-        default=28.0,
+        default=30.0,
         metadata=_m(
             "filtered IR2 at most this (it meets the new pipe) for a prime", "mm", min=0.0, max=400.0
         ),

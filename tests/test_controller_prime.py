@@ -1,4 +1,4 @@
-"""LoCo's pipe model primed from the frontal IRs (issue 5: gentle concave bends, +10..+30 deg, are LoCo's).
+"""LoCo's pipe model primed from the frontal IRs (issue 5: gentle concave bends, +10..+33 deg, are LoCo's).
 
 The low bend-angle neuron reads the slope through the points where IR0 (forward) and IR2 (45 deg down) meet
 the pipe ahead; while IR2 meets the new pipe, LoCo's one-bend model (controller/terrain.py) takes the bend
@@ -75,7 +75,9 @@ def _run(
     return st_, trace
 
 
-@pytest.mark.parametrize(("theta", "corner_m"), [(10.0, 0.05), (15.0, 0.06), (20.0, 0.06), (30.0, 0.06)])
+@pytest.mark.parametrize(
+    ("theta", "corner_m"), [(10.0, 0.05), (15.0, 0.06), (20.0, 0.06), (30.0, 0.06), (33.0, 0.06)]
+)
 def test_a_gentle_bend_ahead_primes_locos_pipe_model_where_it_is(theta: float, corner_m: float) -> None:
     n = S.terrain_prime_persist_ticks
     before, _ = _run(*readings(theta, corner_m), ticks=n - 1)

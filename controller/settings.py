@@ -282,17 +282,18 @@ class ControllerSettings:
     # pitched for 45 deg (0/10). The sim reads +15 as 14.5..15.6 and the bend within ~1 cm. A primed bend
     # ahead of both feet is not refitted (their seated pose is a straight pipe's), and MoSe fires no rule
     # while the model is primed or the low neuron sees such a bend (else +30 started SISN1 first, 0/10).
-    # Below 7.5 deg the corner from the pair is too uncertain (~16 mm per degree at 5 deg); above 34 the
-    # model's pitch limit (terrain_pitch_max_rad) is reached and SISN1 runs. The prime waits for
-    # terrain_prime_persist_ticks readings in a row outside MoSe's refractory time, with IR2 <= 30 mm. With
-    # neither guard, exp2-pipeline's SISN3 left the front foot nose-down past the flange, IR2 read 28, and
-    # the false prime overloaded M2 (0/4 got past it; with the guards 4/4 reach the +135 at 28 and at 30).
-    # On a +33 bend IR2 reads 29..30 until MoSe fires: a 28 mm gate crossed it 1/10, 30 mm 14/20.
+    # Below 7.5 deg the corner from the pair is too uncertain (~16 mm per degree at 5 deg); above 34 SISN1
+    # runs (priming up to 39 crossed +35 1-2/10 and +38 0-1/10, where SISN1 crosses 0/10 and 6/10).
+    # The prime waits for terrain_prime_persist_ticks readings in a row outside MoSe's refractory time, with
+    # IR2 <= 30 mm. With neither guard, exp2-pipeline's SISN3 left the front foot nose-down past the flange,
+    # IR2 read 28, and the false prime overloaded M2 (0/4 got past it; with the guards 4/4 reach the +135,
+    # at 28 and at 30). On a +33 bend IR2 reads 29..30 until MoSe fires: a 28 mm gate crossed it 1/10,
+    # 30 mm 14/20, and 20/20 with terrain_pitch_max_rad 0.7.
     # Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json, seeds 0 and 1; before =
     # 18ab754): +10 10/10 and 9/10 (7/10), +12 10/10, +15 10/10 and 8/10 (2/10), +20 and +25 10/10 on
-    # each seed (0/3), +30 9/10 and 10/10 (0/3), +33 7/10 and 7/10, +34 1/10 and +35 0/10 (the primed
-    # crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1); +5, -5, -10, +60, +80, straight
-    # and the shipped exp1 scenarios unchanged.
+    # each seed (0/3), +30 9/10 and 10/10 (0/3), +33 10/10 and 10/10, +34 3/10 and +35 0/10 (the
+    # primed crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1); +5, -5, -10, +60,
+    # +80, straight and the shipped exp1 scenarios unchanged.
     terrain_pitch_rate_rad: float = field(
         default=0.004,
         metadata=_m(
@@ -444,8 +445,11 @@ class ControllerSettings:
     terrain_spacing_max_m: float = field(
         default=0.4, metadata=_m("largest feet spacing a moved landing may take", "m", min=0.1, max=0.47)
     )
+    # 0.7 rad (40 deg), not 0.6: a +33 bend needs the front sole pitched past 0.6 against the hind in the
+    # crossing (0.6: 14/20, 0.7: 20/20, seeds 0-1); flange, +-45, +90, +5..+30, -5, -10, +60, +80, straight
+    # and exp2-pipeline measured the same (trial JSON: same outcomes, times and COT).
     terrain_pitch_max_rad: float = field(
-        default=0.6,
+        default=0.7,
         metadata=_m("largest adopted pitch of the front sole against the hind", "rad", min=0.0, max=1.2),
     )
 

@@ -187,7 +187,9 @@ def test_the_terrain_model_stays_within_its_limits_whatever_the_feet_sense(seed)
         o = c.Obs(ir_mm=np.array(ir), steel=np.array(steel), roll_rad=0.0, joint_rad=q, magnet_on=mag)
         st_, cmd, _ = c.step(P, st_, o)
         t = st_.terrain
-        assert abs(t.dx) <= s.terrain_dx_max_m + 1e-9 and abs(t.pitch) <= s.terrain_pitch_max_rad + 1e-9
+        # a fit takes the measured spacing, up to terrain_fit_slack_m past the limit new steps may take
+        assert abs(t.dx) <= s.terrain_dx_max_m + s.terrain_fit_slack_m + 1e-9
+        assert abs(t.dx_goal) <= s.terrain_dx_max_m + 1e-9 and abs(t.pitch) <= s.terrain_pitch_max_rad + 1e-9
         assert abs(t.dz) <= s.terrain_dz_max_m + s.terrain_restep_lift_m + 1e-9
         assert abs(t.theta) <= math.pi / 2 and np.all(np.isfinite(cmd.joint_goal_rad))
         assert any(cmd.magnet_on)

@@ -290,9 +290,9 @@ class ControllerSettings:
     # at 28 and at 30). On a +33 bend IR2 reads 29..30 until MoSe fires: a 28 mm gate crossed it 1/10,
     # 30 mm 14/20, and 20/20 with terrain_pitch_max_rad 0.7.
     # Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json, seeds 0 and 1; before =
-    # 18ab754): +10 10/10 and 9/10 (7/10), +12 10/10, +15 10/10 and 8/10 (2/10), +20 and +25 10/10 on
-    # each seed (0/3), +30 9/10 and 10/10 (0/3), +33 10/10 and 10/10, +34 3/10 and +35 0/10 (the
-    # primed crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1); +5, -5, -10, +60,
+    # 18ab754): +10 10/10 and 9/10 (7/10), +12 10/10, +15 9/10 and 8/10 (2/10; 10/10 on seeds 2, 3), +20 and +25 10/10 on
+    # each seed (0/3), +30 9/10 and 10/10 (0/3), +33 10/10 and 10/10, +34 7/10 and 4/10 and +35 0/10
+    # (the primed crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1); +5, -5, -10, +60,
     # +80, straight and the shipped exp1 scenarios unchanged.
     terrain_pitch_rate_rad: float = field(
         default=0.004,
@@ -439,8 +439,12 @@ class ControllerSettings:
         default=0.002,
         metadata=_m("spacing offset change per tick while a foot swings", "m", min=0.0, max=0.02),
     )
+    # 0.18 m, not 0.22: on a +34 bend the hind foot's landing past the corner was refused for a spacing under
+    # 0.22 and moved before it, where the step needs M1 past -1.4 and M2 stalls (seeds 0 and 2: 6/20 -> 11/20;
+    # 0.15 gave the same runs as 0.18). +15 over seeds 0..3 38/40 -> 37/40; every other measured bend, the
+    # shipped scenarios, straight and exp2 the same.
     terrain_spacing_min_m: float = field(
-        default=0.22, metadata=_m("smallest feet spacing a moved landing may take", "m", min=0.1, max=0.45)
+        default=0.18, metadata=_m("smallest feet spacing a moved landing may take", "m", min=0.1, max=0.45)
     )
     terrain_spacing_max_m: float = field(
         default=0.4, metadata=_m("largest feet spacing a moved landing may take", "m", min=0.1, max=0.47)

@@ -17,7 +17,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import controller as c
-from controller.core import bend_low_deg, corner_ahead_m
+from controller.core import _terrain_track, bend_low_deg, corner_ahead_m
+from controller.loco import vrn
+from controller.terrain import Terrain
 
 P = c.load_params()
 S = P.settings
@@ -133,3 +135,24 @@ def test_mose_leaves_a_gentle_bend_to_loco_and_a_45_degree_bevel_to_sisn1() -> N
     primed, _ = _run(*readings(30.0, 0.06))
     assert primed.terrain.primed
     assert _run(*readings(30.0, 0.04), ticks=n, state=primed)[0].om == 1
+
+
+@pytest.mark.parametrize(("spacing_min_m", "past"), [(0.18, True), (0.22, False)])
+def test_the_hind_foot_lands_past_the_corner_when_the_spacing_allows_it(
+    spacing_min_m: float, past: bool
+) -> None:
+    # The front foot is 0.25 m up a +34 deg pipe and the hind lifts off: its landing at the contracted
+    # spacing falls within terrain_clear_m of the bend, so it moves forward past the bend (a spacing of
+    # 0.19 m), or back before it when that is under terrain_spacing_min_m. Before it, on a +34 bend, the
+    # step needs M1 past its limit and M2 stalls (README, "Transitions").
+    s = replace(S, terrain_spacing_min_m=spacing_min_m)
+    speed = 0.15
+    d_c = P.loco.d0_m + S.stride_gain_m * min(vrn(1.0, speed), vrn(-1.0, speed))
+    a_front = 0.25
+    assert abs(a_front - d_c) < S.terrain_clear_m  # the unmoved landing is within the clear zone
+    t = Terrain(theta=math.radians(34.0), a_hind=-0.10, a_front=a_front)
+    home = np.array(P.joint_home)
+    out, _ = _terrain_track(
+        s, P.loco, t, home, home, d_c, speed, (False, True), (False, True), seated=False, hind_loose=True
+    )
+    assert (out.dx_goal < 0.0) == past  # a negative spacing offset lands the hind foot farther forward

@@ -290,10 +290,10 @@ class ControllerSettings:
     # at 28 and at 30). On a +33 bend IR2 reads 29..30 until MoSe fires: a 28 mm gate crossed it 1/10,
     # 30 mm 14/20, and 20/20 with terrain_pitch_max_rad 0.7.
     # Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json, seeds 0 and 1; before =
-    # 18ab754): +10 10/10 and 9/10 (7/10), +12 10/10, +15 9/10 and 8/10 (2/10; 10/10 on seeds 2, 3), +20 and +25 10/10 on
-    # each seed (0/3), +30 9/10 and 10/10 (0/3), +33 10/10 and 10/10, +34 7/10 and 4/10 and +35 0/10
-    # (the primed crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1); +5, -5, -10, +60,
-    # +80, straight and the shipped exp1 scenarios unchanged.
+    # 18ab754): +10 10/10 and 9/10 (7/10), +12 10/10, +15 9/10 and 8/10 (2/10; 10/10 on seeds 2, 3),
+    # +20 and +25 10/10 on each seed (0/3), +30 9/10 and 10/10 (0/3), +33 10/10 and 10/10, +34 7/10 and
+    # 4/10 and +35 0/10 (the primed crawl or SISN1 overloads), +36 1/10, +38 6/10 and +40 10/10 (SISN1);
+    # +5, -5, -10, +60, +80, straight and the shipped exp1 scenarios unchanged.
     terrain_pitch_rate_rad: float = field(
         default=0.004,
         metadata=_m(

@@ -591,6 +591,14 @@ def _tip(s: ControllerSettings, lp: LoCoParams, t: Terrain, foot: int, toe_minus
     return replace(t, pitch=pitch, dz=_clip(t.dz + lp.d0_m * (pitch - t.pitch), s.terrain_dz_max_m))
 
 
+def clear_m(s: ControllerSettings, theta_rad: float) -> float:
+    """How far (sole centre) a landing keeps from a bend of theta_rad: terrain_clear_m, rising linearly to
+    terrain_clear_steep_m between the bends terrain_clear_steep_from_deg and terrain_clear_steep_full_deg."""
+    lo, hi = s.terrain_clear_steep_from_deg, s.terrain_clear_steep_full_deg
+    f = min(1.0, max(0.0, (abs(math.degrees(theta_rad)) - lo) / (hi - lo))) if hi > lo else 0.0
+    return s.terrain_clear_m + f * (s.terrain_clear_steep_m - s.terrain_clear_m)
+
+
 def _clip(x: float, lim: float) -> float:
     return max(-lim, min(lim, x))
 
@@ -679,7 +687,7 @@ def _terrain_track(
         dx_goal = t.dx_goal
         v_a, v_b = vrn(1.0, speed), vrn(-1.0, speed)
         d_e, d_c = lp.d0_m + s.stride_gain_m * max(v_a, v_b), lp.d0_m + s.stride_gain_m * min(v_a, v_b)
-        clear = s.terrain_clear_m
+        clear = clear_m(s, t.theta)
         if lift_off[0]:  # the front lands at the extended spacing
             a_land = landing_arc(t.a_hind + d_e + t.dx, clear, True)
             if a_land - t.a_hind > s.terrain_spacing_max_m:
@@ -701,6 +709,6 @@ def _terrain_track(
         # the loose hind's arc (swinging or waiting for steel) follows the spacing behind the front; else
         # the front's ahead of the hind
         t = replace(t, a_hind=t.a_front - d) if hind_loose else replace(t, a_front=t.a_hind + d)
-        if t.a_hind > s.terrain_clear_m and not hind_loose:  # both feet on the second segment: straight again
+        if t.a_hind > clear_m(s, t.theta) and not hind_loose:  # both feet past the bend: straight again
             t = Terrain(dx=t.dx, dx_goal=0.0)
     return t, refit

@@ -282,8 +282,9 @@ class ControllerSettings:
     # pitched for 45 deg (0/10). The sim reads +15 as 14.5..15.6 and the bend within ~1 cm. A primed bend
     # ahead of both feet is not refitted (their seated pose is a straight pipe's), and MoSe fires no rule
     # while the model is primed or the low neuron sees such a bend (else +30 started SISN1 first, 0/10).
-    # Below 7.5 deg the corner from the pair is too uncertain (~16 mm per degree at 5 deg); above 34 SISN1
-    # runs (priming up to 39 crossed +35 1-2/10 and +38 0-1/10, where SISN1 crosses 0/10 and 6/10).
+    # Below 7.5 deg the corner from the pair is too uncertain (~16 mm per degree at 5 deg); above 36 SISN1
+    # runs (+38 6/10; priming up to 37 crossed it 5/10, up to 39 0-1/10). Up to 34 (before the steep
+    # clearance, terrain_clear_steep_m) +35 went to SISN1, 0/10.
     # The prime waits for terrain_prime_persist_ticks readings in a row outside MoSe's refractory time, with
     # IR2 <= 30 mm. With neither guard, exp2-pipeline's SISN3 left the front foot nose-down past the flange,
     # IR2 read 28, and the false prime overloaded M2 (0/4 got past it; with the guards 4/4 reach the +135,
@@ -377,7 +378,7 @@ class ControllerSettings:
         metadata=_m("the low bend neuron primes LoCo's pipe model from this bend", "deg", min=0.0, max=90.0),
     )
     terrain_prime_max_deg: float = field(
-        default=34.0,
+        default=36.0,
         metadata=_m("the low bend neuron primes LoCo's pipe model up to this bend", "deg", min=0.0, max=90.0),
     )
     terrain_prime_ir2_max_mm: float = field(
@@ -434,6 +435,26 @@ class ControllerSettings:
             min=0.0,
             max=0.2,
         ),
+    )
+    # Steeper bends keep the landings farther clear (DEV, issue 5, session 11): from +35 the primed crawl's
+    # feet seated 6 cm from the corner overloaded M2 (+35 0..1/10); 8 cm everywhere crossed +35 11/20 and
+    # +36 3/10 (seeds 0-1 / 0) but cost +30 and +33 2 and 3 of 10, so the clearance grows with the bend
+    # from 33 to 35 deg. Measured (seeds 0-1): +30 19/20, +33 19/20 (20/20 before), +34 15/20 (11/20; one
+    # failure rolls off the crown), +35 11/20 (0/10; one rolls off), +36 3/10 (seed 0; 1/10), +37 4/10
+    # (SISN1); +5..+25, -10, flange, +-45, +90, straight and exp2 (seed 0) the same.
+    terrain_clear_steep_m: float = field(
+        default=0.08,
+        metadata=_m(
+            "a landing's clearance from a bend at terrain_clear_steep_full_deg and up", "m", min=0.0, max=0.2
+        ),
+    )
+    terrain_clear_steep_from_deg: float = field(
+        default=33.0,
+        metadata=_m("bend from which the clearance rises above terrain_clear_m", "deg", min=0.0, max=90.0),
+    )
+    terrain_clear_steep_full_deg: float = field(
+        default=35.0,
+        metadata=_m("bend from which the clearance is terrain_clear_steep_m", "deg", min=0.0, max=90.0),
     )
     terrain_dx_rate_m: float = field(
         default=0.002,

@@ -8,6 +8,7 @@ geometry of a bend ahead of the front sole, not copied from a run.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -17,7 +18,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import controller as c
-from controller.core import _terrain_track, bend_low_deg, corner_ahead_m
+from controller.core import _terrain_track, bend_low_deg, clear_m, corner_ahead_m
 from controller.loco import vrn
 from controller.terrain import Terrain
 
@@ -156,3 +157,18 @@ def test_the_hind_foot_lands_past_the_corner_when_the_spacing_allows_it(
         s, P.loco, t, home, home, d_c, speed, (False, True), (False, True), seated=False, hind_loose=True
     )
     assert (out.dx_goal < 0.0) == past  # a negative spacing offset lands the hind foot farther forward
+
+
+def test_landings_keep_farther_clear_of_steeper_bends() -> None:
+    # The clearance is terrain_clear_m up to terrain_clear_steep_from_deg, terrain_clear_steep_m from
+    # terrain_clear_steep_full_deg, and grows in between, whichever way the bend turns.
+    lo, hi = S.terrain_clear_steep_from_deg, S.terrain_clear_steep_full_deg
+    assert lo < hi and S.terrain_clear_m < S.terrain_clear_steep_m
+    degs = np.linspace(0.0, 60.0, 241)
+    c = [clear_m(S, math.radians(d)) for d in degs]
+    assert all(b >= a for a, b in itertools.pairwise(c))
+    assert clear_m(S, math.radians(lo)) == pytest.approx(S.terrain_clear_m)
+    assert clear_m(S, math.radians(hi)) == pytest.approx(S.terrain_clear_steep_m)
+    assert S.terrain_clear_m < clear_m(S, math.radians((lo + hi) / 2)) < S.terrain_clear_steep_m
+    assert clear_m(S, math.radians(-45.0)) == clear_m(S, math.radians(45.0))
+    assert clear_m(S, 0.0) == S.terrain_clear_m  # gentle bends and straight pipes: unchanged

@@ -438,7 +438,7 @@ class ControllerSettings:
     )
     # Steeper bends keep the landings farther clear (DEV, issue 5, session 11): from +35 the primed crawl's
     # feet seated 6 cm from the corner overloaded M2 (+35 0..1/10); 8 cm everywhere crossed +35 11/20 and
-    # +36 3/10 (seeds 0-1 / 0) but cost +30 and +33 2 and 3 of 10, so the clearance grows with the bend
+    # +36 3/10 (seeds 0-1 / 0) but cost +30 and +33 1 and 3 of 10, so the clearance grows with the bend
     # from 33 to 35 deg. Measured (seeds 0-1): +30 19/20, +33 19/20 (20/20 before), +34 15/20 (11/20; one
     # failure rolls off the crown), +35 11/20 (0/10; one rolls off), +36 3/10 (seed 0; 1/10), +37 4/10
     # (SISN1); +5..+25, -10, flange, +-45, +90, straight and exp2 (seed 0) the same.

@@ -681,13 +681,13 @@ def _terrain_track(
                     dz=_clip(z_m, s.terrain_dz_max_m),
                     pitch=_clip(p_m, s.terrain_pitch_max_rad),
                 )
+    clear = clear_m(s, t.theta)  # the bend is fixed from here on in this tick
     if t.theta == 0.0:
         dx_goal = 0.0 if t.dz == 0.0 and t.pitch == 0.0 else t.dx_goal
     else:
         dx_goal = t.dx_goal
         v_a, v_b = vrn(1.0, speed), vrn(-1.0, speed)
         d_e, d_c = lp.d0_m + s.stride_gain_m * max(v_a, v_b), lp.d0_m + s.stride_gain_m * min(v_a, v_b)
-        clear = clear_m(s, t.theta)
         if lift_off[0]:  # the front lands at the extended spacing
             a_land = landing_arc(t.a_hind + d_e + t.dx, clear, True)
             if a_land - t.a_hind > s.terrain_spacing_max_m:
@@ -709,6 +709,6 @@ def _terrain_track(
         # the loose hind's arc (swinging or waiting for steel) follows the spacing behind the front; else
         # the front's ahead of the hind
         t = replace(t, a_hind=t.a_front - d) if hind_loose else replace(t, a_front=t.a_hind + d)
-        if t.a_hind > clear_m(s, t.theta) and not hind_loose:  # both feet past the bend: straight again
+        if t.a_hind > clear and not hind_loose:  # both feet past the bend: straight again
             t = Terrain(dx=t.dx, dx_goal=0.0)
     return t, refit

@@ -18,6 +18,8 @@ Rules:
   model is then primed with that bend before the front foot reaches it, and MoSe fires no rule until LoCo
   has crossed it. A run with neither (every shipped scenario's nominal crossings) keeps State.terrain at
   STRAIGHT and commands exactly the straight-pipe IK.
+- A SISN's [[branch]] keyframes are chosen once, from the frontal IRs on the tick MoSe enables it, or for
+  a seated branch from the measured joints on the tick its state starts (the bend the seated feet span).
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 
@@ -230,7 +232,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # conditions hold), and held until MoSe releases the SISN.
     if entering:
         conds = params.aun.branches[om - 2]
-        branch = next((i + 1 for i, (mx, bmin, _) in enumerate(conds) if l1 - l0 <= mx and bend >= bmin), 0)
+        branch = 0
+        for i, (mx, bmin, _, at, _) in enumerate(conds):
+            if at < 0 and l1 - l0 <= mx and bend >= bmin:  # a seated branch (at >= 0) is chosen below
+                branch = i + 1
+                break
     else:
         branch = state.branch if om != 1 else 0
     leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
@@ -381,6 +387,16 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     s_new = ((a - sp.eta * (a[sp.next_idx] > 0.0)) > 0.0).astype(np.float64)
     o_new = state.sisn_o + sp.alpha * (s_new - state.sisn_o)
 
+    # A seated branch (sisnK.toml [[branch]] with at_state) is chosen on the tick its state turns on, from the
+    # pitch between the soles the measured joints give: the bend the two seated feet span (SISN2's vertical
+    # drop, where the hind foot has just seated on the new pipe).
+    if om != 1:
+        for i, (_, _, _, at, bend_max) in enumerate(params.aun.branches[om - 2]):
+            if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5:
+                m1, m2, m4 = (float(obs.joint_rad[k]) for k in (1, 2, 4))
+                pitch = fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[2]
+                if math.degrees(pitch) <= bend_max:
+                    branch = i + 1
     # ---------------------------------------------------------------- AUN
     sel = om - 2 if om >= 2 else 4
     # The running SISN's sensed branch (its W_D / W_E^rs variant and adopt flags), if any.

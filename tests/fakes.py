@@ -10,6 +10,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -223,3 +224,12 @@ class FakeController:
         )
         trace = Trace(TRACE_NAMES, np.array([self.om, 0.9, 0.1, 0.9, 0.95]))  # odd n: an output neuron
         return state + 1, Command(joint_goal_rad=goal, magnet_on=self.magnets), trace
+
+
+def weights_copy(tmp_path: Path, name: str, text: str) -> Path:
+    """A copy of controller/data in tmp_path with the file `name` (e.g. "sisn2.toml") replaced by `text`."""
+    import controller
+
+    for f in (Path(controller.__file__).parent / "data").glob("*.toml"):
+        (tmp_path / f.name).write_text(text if f.name == name else f.read_text())
+    return tmp_path

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 import controller as c
 from controller.core import bend_deg
 from controller.params import WeightsError
+from tests.fakes import weights_copy
 
 P = c.load_params()
 DZ_MM = P.settings.mose_ir1_above_ir0_mm
@@ -110,11 +111,7 @@ def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_b
 
 
 def _data_copy(tmp_path: Path, sisn1_text: str) -> Path:
-    data = Path(c.__file__).parent / "data"
-    for f in data.glob("*.toml"):
-        (tmp_path / f.name).write_text(f.read_text())
-    (tmp_path / "sisn1.toml").write_text(sisn1_text)
-    return tmp_path
+    return weights_copy(tmp_path, "sisn1.toml", sisn1_text)
 
 
 def test_a_branch_without_a_condition_is_refused_naming_it(tmp_path: Path) -> None:

@@ -1,4 +1,10 @@
-"""Autonomous -45 degree convex corner (issue 5, SISN2) through the daemon stack over the MuJoCo world."""
+"""Autonomous convex corners (issue 5, SISN2) through the daemon stack over the MuJoCo world.
+
+The shipped -45 degree corner, and a vertical drop (-90, the steep end of SISN2's claimed range; exp1-minus45
+with bend_deg -90, built with hal.sim.with_bend, not shipped). Before session 12 the hind foot's search
+stopped short of the vertical pipe (stuck in sisn2.s12, holding); with only the search target raised, the
+front foot's tuck (s18) dragged its toe on the level pipe and stalled M2 (sisn2.toml's header).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from tests.sim_trials import one_trial
+from tests.sim_trials import bend_variant, one_trial
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
@@ -37,3 +43,11 @@ def test_the_transition_is_no_slower_than_the_papers_87_s(trial: dict[str, Any])
     (t,) = trial["transitions"]
     assert t["duration_s"] <= 87.0
     assert t["distance_mm"] > 300.0  # both feet end on the descending pipe, past the corner
+
+
+def test_sisn2_carries_the_robot_down_a_vertical_drop() -> None:
+    trial = one_trial(bend_variant("exp1-minus45", -90.0), seed=0)
+    assert trial["success"], trial["failure"]
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(4, True)]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    assert trial["transitions"][0]["duration_s"] <= 87.0

@@ -464,6 +464,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 bend,
                 bend_low,
                 float(om),
+                float(branch),
                 speed,
                 roll,
                 o1,

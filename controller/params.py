@@ -702,6 +702,7 @@ def _aun(
 
 def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.bend_deg", "mose.bend_low_deg", "mose.om"]
+    names += ["mose.branch"]  # the running SISN's [[branch]], 1-based (0: its own keyframes)
     names += ["loco.spn.speed", "loco.spn.roll", "loco.cpg.o1", "loco.cpg.o2", "loco.vrn.out", "loco.an.out"]
     names += ["loco.touchdown", "loco.terrain.theta_rad", "loco.terrain.a_hind_m", "loco.terrain.dx_m"]
     names += ["loco.terrain.dz_m", "loco.terrain.pitch_rad"]

@@ -49,8 +49,9 @@ def _step_into_s18(p: c.Params, seat: tuple[float, float, float]) -> c.State:
     sisn_o = np.zeros_like(st_.sisn_o)
     sisn_o[s16] = 1.0  # its output neuron (one per state)
     st_ = replace(st_, om=4, sisn_s=sisn_s, sisn_o=sisn_o, au=np.zeros_like(st_.au))
-    nxt, _, _ = c.step(p, st_, _seat_obs(p, *seat))
+    nxt, _, trace = c.step(p, st_, _seat_obs(p, *seat))
     assert nxt.om == 4 and nxt.sisn_s[_idx(p, "sisn2.s18")] == 1.0
+    assert trace["mose.branch"] == nxt.branch  # the trace shows which keyframes run
     return nxt
 
 

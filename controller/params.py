@@ -581,10 +581,10 @@ def _aun(
                 if "at_state" not in br or "seated_bend_max_deg" not in br:
                     raise sf.err(at, "a seated branch needs both at_state and seated_bend_max_deg")
                 st = br["at_state"]
-                flat = [i for i, sn in enumerate(sisn.state_names) if sn.split(":")[0] == f"sisn{kk}.{st}"]
-                if not isinstance(st, str) or not flat:
+                found = _state_index(sisn, kk, st) if isinstance(st, str) else None
+                if found is None:
                     raise sf.err(f"{at}.at_state", f"no state {st!r} in this SISN (a name like 's18')")
-                at_idx = flat[0]
+                at_idx = found
                 smax = sf.num(br["seated_bend_max_deg"], f"{at}.seated_bend_max_deg", -180.0, 180.0)
             branch_cond[kk].append((mx, bmin, at_idx, smax))
             ad = sisn.adopt.copy()
@@ -592,10 +592,10 @@ def _aun(
             if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
                 raise sf.err(f"{at}.adopt_pose", f"must be a list of state names like 's20', got {names!r}")
             for n in names:
-                flat = [i for i, sn in enumerate(sisn.state_names) if sn.split(":")[0] == f"sisn{kk}.{n}"]
-                if not flat:
+                found = _state_index(sisn, kk, n)
+                if found is None:
                     raise sf.err(f"{at}.adopt_pose", f"no state {n!r} in this SISN")
-                ad[flat[0]] = 1.0
+                ad[found] = 1.0
             adopt_branch.append(ad)
             branch_where[kk].append(at)
             b_tbl = sf.table(br.get("W_D", {}), f"{at}.W_D")
@@ -698,6 +698,11 @@ def _aun(
         w_in_branch=w_in_branch,
         w_rs_branch=w_rs_branch,
     )
+
+
+def _state_index(sisn: SISNParams, k: int, name: str) -> int | None:
+    """The flat index of SISN k's state `name` ("s18"), or None if it has none."""
+    return next((i for i, sn in enumerate(sisn.state_names) if sn.split(":")[0] == f"sisn{k}.{name}"), None)
 
 
 def _trace_names(sisn: SISNParams) -> tuple[str, ...]:

@@ -91,6 +91,15 @@ def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_ti
     assert trial["interlock_refusals"] == 0
 
 
+def test_a_79_degree_bevel_read_as_a_wall_lands_the_hind_foot_on_it_not_on_the_corner() -> None:
+    # sisn0.toml DEV 7i: with the hind swing of s20 ending at M2 1.62 this draw (seed 0, trial 0; SISN0 runs,
+    # the bend reads above SISN1's 79.5) brought the hind foot down on the corner in s22 and M2 overloaded.
+    trial = one_trial(bend_variant("exp1-plus45", 79.0))
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
 @pytest.fixture(scope="module")
 def plus85() -> dict[str, Any]:
     # Seed 17 draws a trial in which the 3.5 cm hind lift of s18 (before sisn0.toml DEV 7f) pried the front

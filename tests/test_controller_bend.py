@@ -123,12 +123,13 @@ def test_a_branch_without_a_condition_is_refused_naming_it(tmp_path: Path) -> No
 
 
 def test_the_first_branch_whose_conditions_hold_runs(tmp_path: Path) -> None:
-    # Swap the two [[branch]] tables: the 60-degree one (IR1 - IR0 <= 250) then also takes a +75 bevel.
+    # Swap the first two [[branch]] tables: the 60-degree one (IR1 - IR0 <= 250) then also takes a +75 bevel.
+    # (The third, the shallow bevel's, is a seated branch: chosen later, when s12 starts.)
     text = (Path(c.__file__).parent / "data" / "sisn1.toml").read_text()
-    head, first, second = text.split("\n[[branch]]\n")
-    swapped_text = f"{head}\n[[branch]]\n{second}\n[[branch]]\n{first}"
+    head, first, second, *rest = text.split("\n[[branch]]\n")
+    swapped_text = "\n[[branch]]\n".join([head, second.rstrip("\n") + "\n", first, *rest])
     swapped = c.load_params(data_dir=_data_copy(tmp_path, swapped_text))
-    assert [b[:2] for b in swapped.aun.branches[1]] == [(250.0, 0.0), (400.0, 67.5)]
+    assert [b[:2] for b in swapped.aun.branches[1] if b[3] < 0] == [(250.0, 0.0), (400.0, 67.5)]
     assert _start(75.0, 40.0, ir2_mm=25.0, p=swapped).branch == 1
 
 

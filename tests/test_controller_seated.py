@@ -1,9 +1,13 @@
-"""SISN2's seated branch (issue 5, session 12): steep drops get their own front tuck, chosen from the bend the
-two seated soles span when s18 starts, measured by the joints (sisn2.toml's header).
+"""Seated branches (issue 5): keyframes chosen from the bend the two seated soles span, from the joints.
 
-The poses are the seats the MuJoCo world gave (present M1, M2, M4 as s18 started, seed 0): -45 and a -45
-elbow span about -47 deg, -80 -82.5, -90 -92 (controller.loco.fk). The branch decision is checked on the one
-tick s18 turns on, from a state built so that s16's output neuron has charged and no reflex still drives.
+SISN2 (session 12): steep drops get their own front tuck, chosen when s18 starts (sisn2.toml's header).
+SISN1 (session 13): shallow bevels press from the measured pose and fold slower in the hind swing, chosen
+when s12 starts, as the front foot has landed (sisn1.toml DEV 7j).
+
+The poses are the seats the MuJoCo world gave (present M1, M2, M4 as the state started, seed 0). SISN2, at
+s18: -45 and a -45 elbow span about -47 deg, -80 -82.5, -90 -92 (controller.loco.fk). SISN1, at s12: +37
+spans 37.6 deg, +45 45.4. The branch decision is checked on the one tick the state turns on, from a state
+built so that the previous state's output neuron has charged and no reflex still drives.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from tests.fakes import weights_copy
 
 P = c.load_params()
 SEATS = {-45.0: (-0.04, 0.64, 0.01), -80.0: (0.33, 0.65, 0.25), -90.0: (0.43, 0.65, 0.32)}
+SISN1_SEATS = {37.0: (-0.565, 0.186, -0.488), 45.0: (-0.695, 0.310, -0.618)}
 
 
 def _idx(p: c.Params, name: str) -> int:
@@ -40,19 +45,23 @@ def _seat_obs(p: c.Params, m1: float, m2: float, m4: float) -> c.Obs:
     )
 
 
-def _step_into_s18(p: c.Params, seat: tuple[float, float, float]) -> c.State:
-    """One tick from SISN2 in s16 with its output neuron charged: s18 turns on in it."""
+def _step_into(p: c.Params, om: int, prev: str, state: str, seat: tuple[float, float, float]) -> c.State:
+    """One tick from a SISN in state `prev` with its output neuron charged: `state` turns on in it."""
     st_ = c.initial_state(p, np.array(p.joint_home))
-    s16 = _idx(p, "sisn2.s16")
+    k = _idx(p, prev)
     sisn_s = np.zeros_like(st_.sisn_s)
-    sisn_s[s16] = 1.0
+    sisn_s[k] = 1.0
     sisn_o = np.zeros_like(st_.sisn_o)
-    sisn_o[s16] = 1.0  # its output neuron (one per state)
-    st_ = replace(st_, om=4, sisn_s=sisn_s, sisn_o=sisn_o, au=np.zeros_like(st_.au))
+    sisn_o[k] = 1.0  # its output neuron (one per state)
+    st_ = replace(st_, om=om, sisn_s=sisn_s, sisn_o=sisn_o, au=np.zeros_like(st_.au))
     nxt, _, trace = c.step(p, st_, _seat_obs(p, *seat))
-    assert nxt.om == 4 and nxt.sisn_s[_idx(p, "sisn2.s18")] == 1.0
+    assert nxt.om == om and nxt.sisn_s[_idx(p, state)] == 1.0
     assert trace["mose.branch"] == nxt.branch  # the trace shows which keyframes run
     return nxt
+
+
+def _step_into_s18(p: c.Params, seat: tuple[float, float, float]) -> c.State:
+    return _step_into(p, 4, "sisn2.s16", "sisn2.s18", seat)
 
 
 def test_the_seats_span_the_bend_they_were_measured_on() -> None:
@@ -65,6 +74,23 @@ def test_the_seats_span_the_bend_they_were_measured_on() -> None:
 @pytest.mark.parametrize(("bend", "branch"), [(-45.0, 0), (-80.0, 1), (-90.0, 1)])
 def test_sisn2_runs_the_steep_drops_tuck_only_from_a_steep_seat(bend: float, branch: int) -> None:
     assert _step_into_s18(P, SEATS[bend]).branch == branch
+
+
+def test_the_sisn1_seats_span_the_bevel_they_were_measured_on() -> None:
+    s = P.settings
+    for bend, (m1, m2, m4) in SISN1_SEATS.items():
+        pitch = math.degrees(fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, P.loco.offsets)[2])
+        assert pitch == pytest.approx(bend, abs=1.0)
+
+
+@pytest.mark.parametrize(("bend", "shallow"), [(37.0, True), (45.0, False)])
+def test_sisn1_presses_from_the_measured_pose_only_on_a_shallow_seat(bend: float, shallow: bool) -> None:
+    seated = [i + 1 for i, (_, _, _, at, _) in enumerate(P.aun.branches[1]) if at >= 0]
+    assert len(seated) == 1
+    nxt = _step_into(P, 3, "sisn1.s10", "sisn1.s12", SISN1_SEATS[bend])
+    assert nxt.branch == (seated[0] if shallow else 0)
+    # The adopt: the press's AU3 integrators start from the measured joints, not from the search's goals.
+    assert (np.allclose(nxt.mn[[1, 2, 4]], SISN1_SEATS[bend], atol=1e-6)) == shallow
 
 
 def test_the_seated_branch_is_chosen_on_the_tick_s18_turns_on_and_then_kept() -> None:

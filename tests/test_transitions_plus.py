@@ -5,7 +5,8 @@ not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the rob
 MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); a 75-degree bevel is OM 3, told from
 a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g); an 80-degree
 bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-degree one on a draw where
-lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). On
+lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
+37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
 leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is not
 crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
@@ -96,6 +97,16 @@ def test_a_79_degree_bevel_read_as_a_wall_lands_the_hind_foot_on_it_not_on_the_c
     # the bend reads above SISN1's 79.5) brought the hind foot down on the corner in s22 and M2 overloaded.
     trial = one_trial(bend_variant("exp1-plus45", 79.0))
     assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
+def test_a_37_degree_bevel_is_crossed_by_sisn1s_shallow_branch() -> None:
+    # sisn1.toml DEV 7j: with the 45-degree keyframes this draw (seed 0, trial 0) dragged the released hind
+    # foot along the old pipe in the swing (s14) and M4 overloaded; the seated soles span ~38 deg, so from
+    # the landing on SISN1 presses from the measured pose and folds M2 slower in the swing.
+    trial = one_trial(bend_variant("exp1-plus45", 37.0))
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(3, True)], trial["failure"]
     assert trial["success"], trial["failure"]
     assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
 

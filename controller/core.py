@@ -389,7 +389,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
 
     # A seated branch (sisnK.toml [[branch]] with at_state) is chosen on the tick its state turns on, from the
     # pitch between the soles the measured joints give: the bend the two seated feet span (SISN2's vertical
-    # drop, where the hind foot has just seated on the new pipe).
+    # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
+    # lands).
     if om != 1:
         for i, (_, _, _, at, bend_max) in enumerate(params.aun.branches[om - 2]):
             if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5:

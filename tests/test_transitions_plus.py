@@ -28,6 +28,14 @@ from tests.sim_trials import bend_variant, one_trial
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
 
+def _crossed_cleanly(trial: dict[str, Any], *, om: int) -> None:
+    """One transition, by OM `om`, crossed; the trial reached the goal with a foot attached at every tick and
+    the controller never asked to drop the last one."""
+    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(om, True)], trial["failure"]
+    assert trial["success"], trial["failure"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
 @pytest.fixture(scope="module")
 def plus45() -> dict[str, Any]:
     return one_trial("exp1-plus45")
@@ -86,19 +94,14 @@ def test_an_80_degree_bevel_is_climbed_by_sisn0_with_a_foot_attached_at_every_ti
     # MoSe reads a wall leaning back 10 deg as OM 2; the fold of s12 raises M1 as it folds so the sole still
     # reaches it (sisn0.toml DEV 7e), and the hind swing holds M4 so the front heel does not peel.
     trial = one_trial(bend_variant("exp1-plus45", 80.0))
-    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
-    assert trial["success"], trial["failure"]
-    assert trial["min_attached_feet"] >= 1
-    assert trial["interlock_refusals"] == 0
+    _crossed_cleanly(trial, om=2)
 
 
 def test_a_79_degree_bevel_read_as_a_wall_lands_the_hind_foot_on_it_not_on_the_corner() -> None:
     # sisn0.toml DEV 7i: with the hind swing of s20 ending at M2 1.62 this draw (seed 0, trial 0; SISN0 runs,
     # the bend reads above SISN1's 79.5) brought the hind foot down on the corner in s22 and M2 overloaded.
     trial = one_trial(bend_variant("exp1-plus45", 79.0))
-    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
-    assert trial["success"], trial["failure"]
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _crossed_cleanly(trial, om=2)
 
 
 def test_a_37_degree_bevel_is_crossed_by_sisn1s_shallow_branch() -> None:
@@ -106,9 +109,7 @@ def test_a_37_degree_bevel_is_crossed_by_sisn1s_shallow_branch() -> None:
     # foot along the old pipe in the swing (s14) and M4 overloaded; the seated soles span ~38 deg, so from
     # the landing on SISN1 presses from the measured pose and folds M2 slower in the swing.
     trial = one_trial(bend_variant("exp1-plus45", 37.0))
-    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(3, True)], trial["failure"]
-    assert trial["success"], trial["failure"]
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _crossed_cleanly(trial, om=3)
 
 
 @pytest.fixture(scope="module")
@@ -164,9 +165,7 @@ def test_a_95_degree_wall_leaning_over_the_robot_is_crossed_by_sisn0s_leaning_wa
     # The wall's keyframes drove the front housing into a +95 wall in the reach (sisn0.s8), and the overhang
     # branch's fold stuck (0/20 each); the leaning wall's branch contracts the hind to 0.235 m (DEV 7h).
     trial = one_trial(bend_variant("exp1-plus90", 95.0))
-    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
-    assert trial["success"], trial["failure"]
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _crossed_cleanly(trial, om=2)
 
 
 @pytest.fixture(scope="module")
@@ -186,9 +185,7 @@ def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str,
 
 def test_a_103_degree_overhang_is_crossed_by_sisn0s_overhang_branch() -> None:
     trial = one_trial(bend_variant("exp1-plus90", 103.0))
-    assert [(t["om"], t["success"]) for t in trial["transitions"]] == [(2, True)], trial["failure"]
-    assert trial["success"], trial["failure"]
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _crossed_cleanly(trial, om=2)
 
 
 def test_a_60_degree_bevel_is_om_3_and_sisn1_crosses_it() -> None:

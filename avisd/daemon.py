@@ -569,6 +569,7 @@ class Daemon:
                 roll_rad=float(frame.roll_rad),
                 joint_rad=np.array(joints.position_rad, dtype=np.float64),
                 magnet_on=magnet_on,
+                current_a=np.asarray(joints.current_a, dtype=np.float64),
             )
             self._ctrl_state, proposed, trace = self._controller.step(self._ctrl_state, obs)
             self._last_trace = trace

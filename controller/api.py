@@ -22,6 +22,8 @@ class Obs:
     roll_rad: float  # IMU roll at the hind module
     joint_rad: NDArray[np.float64]  # (6,) present positions M0..M5
     magnet_on: tuple[bool, bool]  # (front, hind) what the magnets are actually doing now
+    # (6,) present currents M0..M5 in A, + = driving the joint toward +; None where a caller has none (bench)
+    current_a: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,9 @@ Rules:
   model is then primed with that bend before the front foot reaches it, and MoSe fires no rule until LoCo
   has crossed it. A run with neither (every shipped scenario's nominal crossings) keeps State.terrain at
   STRAIGHT and commands exactly the straight-pipe IK.
+- LoCo's current relief (ControllerSettings loco_relief_*): while both feet hold, a pitch joint (M1, M2,
+  M4) whose present current (obs.current_a) exceeds the bound has its goal eased against that current, a
+  bounded offset that decays once a foot is free; a SISN starts LoCo again from none.
 - A SISN's [[branch]] keyframes are chosen once, from the frontal IRs on the tick MoSe enables it, or for
   a seated branch from the measured joints on the tick its state starts (the bend the seated feet span).
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
@@ -75,6 +78,7 @@ class State:
     twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
     terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
     prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with
+    relief: tuple[float, ...] = (0.0,) * 6  # LoCo's current-relief offsets on the goals M0..M5 (rad)
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -147,6 +151,30 @@ def corner_ahead_m(l2_mm: float, bend_low: float, s: ControllerSettings) -> floa
 
 def _sign_db(x: float, db: float) -> float:
     return 1.0 if x > db else (-1.0 if x < -db else 0.0)
+
+
+_NO_RELIEF = (0.0,) * 6
+_RELIEF_JOINTS = (1, 2, 4)  # the pitch joints (XM540) that close the chain between the two seated feet
+
+
+def _relief(
+    prev: tuple[float, ...], current_a: FloatArray | None, both_hold: bool, s: ControllerSettings
+) -> tuple[float, ...]:
+    """LoCo's current relief (ControllerSettings loco_relief_*): in double support a pitch joint drawing more
+    than loco_relief_current_a steps its goal offset against its current; in single support the offsets
+    decay. No currents (None) leaves the offsets decaying as in single support."""
+    if s.loco_relief_rate_rad == 0.0:
+        return _NO_RELIEF
+    out = list(prev)
+    cur = current_a.tolist() if current_a is not None else None
+    for j in _RELIEF_JOINTS:
+        if both_hold and cur is not None:
+            if abs(cur[j]) > s.loco_relief_current_a:
+                step_rad = -s.loco_relief_rate_rad if cur[j] > 0.0 else s.loco_relief_rate_rad
+                out[j] = _clip(out[j] + step_rad, s.loco_relief_max_rad)
+        else:
+            out[j] *= s.loco_relief_decay
+    return tuple(out)
 
 
 def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]:
@@ -441,9 +469,11 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         b = blend
         st = start_rad.tolist()
         loco_q = (home[0] + yaw, m1, m2, home[3] + twist + m3, m4, home[5] - yaw)
-        q = np.array([(1.0 - b) * st[i] + b * loco_q[i] for i in range(6)])
+        relief = _relief(state.relief, obs.current_a, both_hold, s)
+        q = np.array([(1.0 - b) * st[i] + b * (loco_q[i] + relief[i]) for i in range(6)])
         f_req, h_req = magnets(x2, s.em_overlap)
     else:
+        relief = _NO_RELIEF  # a SISN drives the joints; LoCo starts again from no offset
         g4 = au_new[:, ap.au4]
         q = g4[0, :6] - g4[1, :6]
         f_req, h_req = bool(g4[0, 6] > 0.5), bool(g4[0, 7] > 0.5)
@@ -478,6 +508,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 terrain.dx,
                 terrain.dz,
                 terrain.pitch,
+                relief[1],
+                relief[2],
+                relief[4],
             ],
             ipn,
             s_new,
@@ -518,6 +551,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         twist=twist,
         terrain=terrain,
         prime_count=prime_count,
+        relief=relief,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)
 

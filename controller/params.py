@@ -711,6 +711,7 @@ def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names += ["loco.spn.speed", "loco.spn.roll", "loco.cpg.o1", "loco.cpg.o2", "loco.vrn.out", "loco.an.out"]
     names += ["loco.touchdown", "loco.terrain.theta_rad", "loco.terrain.a_hind_m", "loco.terrain.dx_m"]
     names += ["loco.terrain.dz_m", "loco.terrain.pitch_rad"]
+    names += ["loco.relief.M1_rad", "loco.relief.M2_rad", "loco.relief.M4_rad"]
     names += [f"ipn.n{j}" for j in range(N_IPN)]
     flat_names = []
     for k, (off, m) in enumerate(zip(sisn.offsets, sisn.counts, strict=True)):

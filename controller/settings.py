@@ -550,6 +550,35 @@ class ControllerSettings:
         ),
     )
 
+    # --- LoCo current relief (DEV, issue 5, session 13): a proprioceptive reflex on the pitch joints. In
+    # double support (both feet hold) the chain is closed, so a posture that does not fit the pipe the feet
+    # sit on leaves M1, M2 or M4 straining against the two magnets; when the CPG then released a foot the
+    # chain sprang and knocked the other foot off its seat (+5 deg: every one of 10 trials had ticks with
+    # no foot attached, M2 at 4.4 A before the front release). While both feet hold and a pitch joint's
+    # present current exceeds loco_relief_current_a, its goal steps loco_relief_rate_rad per tick against
+    # the current (up to loco_relief_max_rad); in single support the offset decays by loco_relief_decay per
+    # tick. Measured (avisd sim exp1-plus45 --bend-deg 5 --trials 10 --seed 0 --json): no trial with a
+    # no-foot tick (10 of 10 before); at 3.0 A and 0.002 rad/tick, 2 of 10. loco_relief_rate_rad = 0: off.
+    loco_relief_current_a: float = field(
+        default=2.5,
+        metadata=_m(
+            "in double support a pitch joint above this current eases its goal", "A", min=0.0, max=10.0
+        ),
+    )
+    loco_relief_rate_rad: float = field(
+        default=0.004,
+        metadata=_m(
+            "how far per tick that goal steps against the current (0 = off)", "rad", min=0.0, max=0.05
+        ),
+    )
+    loco_relief_max_rad: float = field(
+        default=0.12, metadata=_m("the largest offset the relief builds up", "rad", min=0.0, max=0.5)
+    )
+    loco_relief_decay: float = field(
+        default=0.9,
+        metadata=_m("per-tick factor on the offset in single support", min=0.0, max=1.0),
+    )
+
     # --- IPN input filters (neural.md 6.10)
     ipn_deriv_gain: float = field(
         default=0.3, metadata=_m("low-pass gain of IR3/IR4 before the sign(d/dt) inputs", min=0.01, max=1.0)

@@ -8,7 +8,9 @@ press ran M1/M2 into Overload there (0 of 10 trials, seed 0). The draw below is 
 Gentle concave bends, +10 to +30 degrees (exp1-plus45 with another bend_deg): the low bend-angle neuron
 (IR0 and IR2) primes LoCo's pipe model before the front foot reaches the bend, and MoSe leaves it to LoCo.
 Before, the front foot landed bridging a +15 bend and M2 overloaded pressing it, and from +20 MoSe started
-SISN1, whose reach is pitched for 45 degrees (M1 overload in its search, 0 of 3 at +20 and +30).
+SISN1, whose reach is pitched for 45 degrees (M1 overload in its search, 0 of 3 at +20 and +30). A +5 bend,
+below the prime, is crawled as a straight pipe: LoCo's current relief (ControllerSettings loco_relief_*)
+keeps the chain from springing a foot off at a release.
 """
 
 from __future__ import annotations
@@ -43,4 +45,14 @@ def test_loco_crosses_a_gentle_concave_bend_it_was_primed_with(bend: float) -> N
     trial = one_trial(bend_variant("exp1-plus45", bend), seed=0)
     assert trial["success"], trial["failure"]
     assert trial["transitions"] == []  # no SISN ran: LoCo crossed it
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
+def test_a_5_degree_concave_bend_is_crawled_with_a_foot_attached_at_every_tick() -> None:
+    # Below the prime (7.5 deg) LoCo crawls a +5 bend as a straight pipe; in double support across it M2
+    # strained at 4.4 A against the two magnets, and the front release sprang the chain off the hind seat
+    # (this draw, seed 0 trial 0, had ticks with no foot attached before the current relief).
+    trial = one_trial(bend_variant("exp1-plus45", 5.0), seed=0)
+    assert trial["success"], trial["failure"]
+    assert trial["transitions"] == []
     assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0

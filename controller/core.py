@@ -17,7 +17,8 @@ Rules:
   when the low bend-angle neuron (IR0 and IR2) reads a gentle concave bend ahead in double support: the
   model is then primed with that bend before the front foot reaches it, and MoSe fires no rule until LoCo
   has crossed it. A run with neither (every shipped scenario's nominal crossings) keeps State.terrain at
-  STRAIGHT and commands exactly the straight-pipe IK.
+  STRAIGHT and commands the straight-pipe IK (plus the current relief's offsets below, where a joint
+  strains in double support).
 - LoCo's current relief (ControllerSettings loco_relief_*): while both feet hold, a pitch joint (M1, M2,
   M4) whose present current (obs.current_a) exceeds the bound has its goal eased against that current, a
   bounded offset that decays once a foot is free; a SISN starts LoCo again from none.

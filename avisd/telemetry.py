@@ -223,7 +223,9 @@ SIM_POSE_BODIES: tuple[str, ...] = ("hind_foot", "link1", "apex", "front_ankle",
 def sim_pose_extra(world: Any) -> ExtraFn:
     """An `extra` hook for `avisd sim --record`: the robot's pose in the pipeline's x-z plane from a SimWorld.
 
-    Columns: world.<body>.x_m / world.<body>.z_m for SIM_POSE_BODIES, and world.distance_mm. Uses
+    Columns: world.<body>.x_m / world.<body>.z_m for SIM_POSE_BODIES, world.distance_mm, and where the world
+    offers them world.{front,hind}_attached (1 = magnet on and steel within the attach gap: what
+    `min_attached_feet` counts) and world.{front,hind}_gap_mm (the air gap under each sole, inf = none). Uses
     `world.pose_points_m()` ({name: (x, y, z)}) if the world offers it, else the body origins of its MuJoCo
     model (`world.model.body(name).id`, `world.data.xpos`), read without importing mujoco. Called on the
     loop thread after the write phase, when the physics is not stepping.
@@ -234,6 +236,8 @@ def sim_pose_extra(world: Any) -> ExtraFn:
         model = world.model
         ids = [(b, int(model.body(b).id)) for b in SIM_POSE_BODIES]
     distance_fn = getattr(world, "distance_mm", None)
+    attached_fn = getattr(world, "feet_attached", None)
+    gaps_fn = getattr(world, "sole_gaps_mm", None)
 
     def extra() -> dict[str, float]:
         out: dict[str, float] = {}
@@ -249,6 +253,11 @@ def sim_pose_extra(world: Any) -> ExtraFn:
                 out[f"world.{name}.z_m"] = float(xpos[i, 2])
         if callable(distance_fn):
             out["world.distance_mm"] = float(distance_fn())
+        if callable(attached_fn):
+            front, hind = attached_fn()
+            out["world.front_attached"], out["world.hind_attached"] = float(front), float(hind)
+        if callable(gaps_fn):
+            out["world.front_gap_mm"], out["world.hind_gap_mm"] = (float(g) for g in gaps_fn())
         return out
 
     return extra

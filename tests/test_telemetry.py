@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import math
 import os
 import signal
 import subprocess
@@ -440,6 +441,20 @@ def test_sim_pose_extra_uses_the_worlds_pose_points() -> None:
         "world.front_foot.z_m": 0.08,
         "world.distance_mm": 12.5,
     }
+
+
+class FakeAttachWorld(FakePoseWorld):
+    def feet_attached(self) -> tuple[bool, bool]:
+        return (False, True)
+
+    def sole_gaps_mm(self) -> tuple[float, float]:
+        return (math.inf, 0.4)
+
+
+def test_sim_pose_extra_records_which_feet_are_attached_and_their_gaps() -> None:
+    extra = sim_pose_extra(FakeAttachWorld())()
+    assert extra["world.front_attached"] == 0.0 and extra["world.hind_attached"] == 1.0
+    assert extra["world.front_gap_mm"] == math.inf and extra["world.hind_gap_mm"] == 0.4
 
 
 def test_sim_pose_extra_falls_back_to_the_model_body_origins() -> None:

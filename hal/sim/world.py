@@ -571,6 +571,12 @@ class SimWorld:
         with self._lock:
             return np.array(self.data.site_xpos[self._sole_site], dtype=float)
 
+    def sole_gaps_mm(self) -> tuple[float, float]:
+        """The air gap under each magnet face (front, hind), mm; inf = no steel below (ground truth)."""
+        with self._lock:
+            gaps = self._sole_gaps_mm()
+            return (float(gaps[0]), float(gaps[1]))
+
     def feet_attached(self) -> tuple[bool, bool]:
         """Magnet on and the air gap under the sole centre within attach_gap_mm."""
         with self._lock:

@@ -40,6 +40,18 @@ class JointSettings:
     home_rad: float = field(
         default=0.0, metadata=_m("home posture (neural.md 2.3)", "rad", min=-3.1416, max=3.1416)
     )
+    # Position PID gains (RAM items 84, 82, 80), written when the daemon opens the bus and after a reboot;
+    # -1 leaves the servo's own value (the factory's is P 800, I 0, D 0). The transitions were tuned against
+    # the simulated servo's integral term (README: "On the robot, mind the integral term").
+    position_p_gain: int = field(
+        default=-1, metadata=_m("Position P Gain written at open (-1 = leave as found)", min=-1, max=16383)
+    )
+    position_i_gain: int = field(
+        default=-1, metadata=_m("Position I Gain written at open (-1 = leave as found)", min=-1, max=16383)
+    )
+    position_d_gain: int = field(
+        default=-1, metadata=_m("Position D Gain written at open (-1 = leave as found)", min=-1, max=16383)
+    )
 
     def validate(self) -> None:
         if self.min_rad >= self.max_rad:

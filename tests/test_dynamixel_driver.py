@@ -11,6 +11,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from structlog.testing import capture_logs
 
 from hal.dynamixel import control_table as ct
 from hal.dynamixel.driver import DynamixelServoBus, ExclusivePortHandler, eeprom_differences
@@ -324,3 +325,36 @@ def test_the_port_handler_timeout_uses_its_latency_not_the_sdk_constant():
     port.tx_time_per_byte = 0.01
     port.setPacketTimeout(100)
     assert port.packet_timeout == pytest.approx(1.0 + 2 * 1 + 2)
+
+
+def test_open_leaves_the_position_gains_as_found_and_reads_them_back(emulator, clock):
+    with emulator.locked():
+        emulator.servo(3).set(ct.POSITION_I_GAIN, 70)  # set by someone before us
+    bus = make_bus(emulator, clock)
+    bus.open()
+    assert not [w for w in emulator.writes if w[1] in (80, 82, 84)]  # nothing configured: nothing written
+    assert bus.gains["M2"] == (800, 70, 0) and bus.gains["M1"] == (800, 0, 0)
+    bus.close()
+
+
+def test_open_writes_each_joints_configured_position_gains(emulator, clock):
+    joints = dict(DEFAULT_JOINTS)
+    joints["M2"] = dataclasses.replace(joints["M2"], position_p_gain=1200, position_i_gain=300)
+    bus = make_bus(emulator, clock, joints=joints)
+    bus.open()
+    m2 = emulator.servo(joints["M2"].id)
+    written = tuple(m2.get(item) for item in (ct.POSITION_P_GAIN, ct.POSITION_I_GAIN, ct.POSITION_D_GAIN))
+    assert written == (1200, 300, 0)
+    assert bus.gains["M2"] == (1200, 300, 0) and bus.gains["M4"] == (800, 0, 0)
+    bus.close()
+
+
+def test_open_warns_which_servos_hold_without_an_integral_term(emulator, clock):
+    joints = {n: dataclasses.replace(j, position_i_gain=200) for n, j in DEFAULT_JOINTS.items()}
+    joints["M4"] = dataclasses.replace(joints["M4"], position_i_gain=0)
+    with capture_logs() as logs:
+        bus = make_bus(emulator, clock, joints=joints)
+        bus.open()
+        bus.close()
+    (warn,) = [e for e in logs if e["event"] == "dynamixel_integral_off"]
+    assert warn["joints"] == ["M4"] and warn["log_level"] == "warning"

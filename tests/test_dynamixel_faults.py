@@ -3,6 +3,7 @@ and recovers once the fault clears (the daemon turns the errors into FAULT or a 
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections.abc import Iterator
 
@@ -241,3 +242,15 @@ def test_a_vanished_port_is_device_missing(bus, emulator):
     emulator.stop()
     with pytest.raises((DeviceMissing, CommError)):
         bus.read()
+
+
+def test_reboot_writes_the_configured_position_gains_again(emulator, clock):
+    joints = dict(DEFAULT_JOINTS)
+    joints["M2"] = dataclasses.replace(joints["M2"], position_i_gain=300)
+    bus = DynamixelServoBus(
+        DynamixelSettings(port=emulator.path), joints, clock, port_handler_factory=slow_port
+    )
+    bus.open()
+    bus.reboot("M2")  # RAM back at the factory's: Position I Gain 0
+    assert emulator.servo(joints["M2"].id).get(ct.POSITION_I_GAIN) == 300
+    bus.close()

@@ -9,6 +9,9 @@ Rules:
 - Hold is the safe state: nothing here writes Torque Enable = 0 or any EEPROM item (provisioning is
   the explicit `provision()` below, called only by `avisd servos provision` after confirmation).
 - Open adopts the robot as found: clear a tripped Bus Watchdog, goal := present, then torque on.
+  Before that it writes each joint's configured Position P/I/D Gain (RAM; -1 = leave as found) and reads
+  all three back into `gains`; a servo holding with Position I Gain 0 is logged as a warning (the
+  transitions were tuned against a servo with an integral term). A reboot writes them again.
 - Per tick: one read of 126..146 (current, velocity, position, trajectories, voltage, temperature),
   Fast Sync Read first, Sync Read permanently after `FAST_FALLBACK_AFTER` failures that a plain Sync
   Read right after did not share; one Sync Write of Goal Position (116). Torque Enable and Hardware
@@ -200,6 +203,7 @@ class DynamixelServoBus:
         self._next_status_s = 0.0
         self._counters: Counter[str] = Counter()
         self.latency_timer_ms: int | None = None
+        self.gains: dict[str, tuple[int, int, int]] = {}  # joint -> (P, I, D) as read back at open
 
     # ---- ServoBus ----
 
@@ -210,6 +214,7 @@ class DynamixelServoBus:
             self._write_each(ct.BUS_WATCHDOG, 0)  # clear a trip left by a previous process
             profile_raw = ct.rad_s_to_profile_velocity(self._settings.profile_velocity_rad_s)
             self._write_each(ct.PROFILE_VELOCITY, profile_raw)
+            self._write_gains(self._servos)
             self._adopt(self._servos)
             self._read_status()
             state = self._read_state()
@@ -292,6 +297,7 @@ class DynamixelServoBus:
         self._write_one(
             servo, ct.PROFILE_VELOCITY, ct.rad_s_to_profile_velocity(self._settings.profile_velocity_rad_s)
         )
+        self._write_gains([servo])
         servo.hardware_error_raw = servo.reported_error_raw = 0
         servo.alert = False
         self._adopt([servo])
@@ -368,6 +374,30 @@ class DynamixelServoBus:
             raise ConfigMismatch(
                 "servo settings differ from the config (`avisd servos provision` writes the "
                 "EEPROM after confirmation): " + "; ".join(differences)
+            )
+
+    def _write_gains(self, servos: Sequence[_Servo]) -> None:
+        """Write the configured Position P/I/D Gains (-1 = leave), read all three back into `gains`."""
+        for s in servos:
+            j = s.joint
+            for item, value in (
+                (ct.POSITION_P_GAIN, j.position_p_gain),
+                (ct.POSITION_I_GAIN, j.position_i_gain),
+                (ct.POSITION_D_GAIN, j.position_d_gain),
+            ):
+                if value >= 0:
+                    self._write_one(s, item, value)
+            raw = self._read_one(s, ct.POSITION_D_GAIN.address, 6)  # D 80, I 82, P 84
+            d, i, p = (int.from_bytes(raw[k : k + 2], "little") for k in (0, 2, 4))
+            self.gains[s.name] = (p, i, d)
+        no_integral = [s.name for s in servos if self.gains[s.name][1] == 0]
+        log.info("dynamixel_gains", gains={s.name: self.gains[s.name] for s in servos})
+        if no_integral:
+            log.warning(
+                "dynamixel_integral_off",
+                joints=no_integral,
+                hint="Position I Gain 0: the transitions were tuned against an integral term; set "
+                "[joints.Mk] position_i_gain (README: On the robot, mind the integral term)",
             )
 
     def _adopt(self, servos: Sequence[_Servo]) -> None:

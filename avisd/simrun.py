@@ -221,6 +221,8 @@ class TrialWatch:
 
     world: Any
     min_attached_feet: int = 2
+    no_foot_ticks: int = 0  # ticks with no foot attached (magnet on and steel within the attach gap)
+    first_no_foot: dict[str, Any] | None = None  # {"t_s", "state"} of the first of them
     ticks: int = 0
     tracker: TransitionTracker = field(default_factory=TransitionTracker)
     outcome: tuple[str, str] | None = None
@@ -246,6 +248,11 @@ class TrialWatch:
             key = f"sisn{k}.state"
             if 0 <= k < 4 and key in rec.trace.names:
                 self.state = f"sisn{k}.s{round(rec.trace[key])}"
+        if not any(attached):
+            self.no_foot_ticks += 1
+            if self.first_no_foot is None:
+                where = self.state if self.state is not None else ("loco" if om == 1 else None)
+                self.first_no_foot = {"t_s": round(t_s, 3), "state": where}
         sole_pos = getattr(self.world, "sole_pos_m", None)
         if callable(sole_pos):
             self.events.add(t_s, attached, sole_pos(), self.world.body_contacts(), self.state)
@@ -408,6 +415,8 @@ async def run_trial(
         "energy_j": round(watch.energy_j, 1),
         "cot": cost_of_transport(watch.energy_j, distance_mm),
         "min_attached_feet": watch.min_attached_feet,
+        "no_foot_ticks": watch.no_foot_ticks,
+        "first_no_foot": watch.first_no_foot,
         "interlock_refusals": daemon.interlock_refusals,
         "transitions": transitions,
         "max_slip_mm": watch.events.max_slip_mm,  # (front, hind): largest move of an attached sole
@@ -627,6 +636,13 @@ def format_summary(result: dict[str, Any]) -> str:
             )
         if t.get("failure"):
             lines.append(f"    failure: {t['failure']}")
+        if t.get("no_foot_ticks"):
+            first = t.get("first_no_foot") or {}
+            n = t["no_foot_ticks"]
+            lines.append(
+                f"    no foot attached on {n} tick{'s' if n > 1 else ''}, the first at "
+                f"{first.get('t_s', 0.0):.2f} s ({first.get('state') or 'state unknown'})"
+            )
         loop = t["loop"]
         lines.append(
             f"    loop: {loop['ticks']} ticks, {loop['overruns']} overruns, "

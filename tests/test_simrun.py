@@ -11,7 +11,7 @@ import pytest
 
 from avisd.cli import main
 from avisd.config import Config
-from avisd.simrun import SimOptions, TransitionTracker, run_trials, sim_config
+from avisd.simrun import SimOptions, TransitionTracker, format_summary, run_trials, sim_config
 from hal.ports import Hal
 from tests.conftest import run
 from tests.fakes import FakeController, make_fake_hal
@@ -322,3 +322,31 @@ def test_what_the_body_hits_after_the_last_foot_let_go_is_not_a_cause_of_the_fal
     let_go = (False, False)
     _feed(ev, [(5.0, (True, False), o, o, (), "sisn0.s20"), (5.1, let_go, o, o, ("link1_geom",), "s")])
     assert failure_reason("fell", "gone", trs, {2}, ev, 5.6).startswith("peeled off in state sisn0.s20")
+
+
+class DetachingWorld(FakeWorld):
+    """Both feet off the pipe from 0.3 s to 0.5 s of a 1 s trial."""
+
+    def feet_attached(self) -> tuple[bool, bool]:
+        off = 0.3 <= self.sim_time_s < 0.5
+        return (not off, not off)
+
+
+def test_a_trial_counts_its_no_foot_ticks_and_says_when_the_first_was() -> None:
+    def build(config: Config, clock: Callable[[], float], scenario: Any, seed: int, trial: int) -> Hal:
+        hal = make_fake_hal(clock).as_hal()
+        hal.world = DetachingWorld(clock, 1.0)
+        return hal
+
+    opts = SimOptions(scenario=None, scenario_name="fake", trials=1)
+    config = sim_config(Config())
+    result = run(run_trials(config, opts, controller=FakeController(offset_rad=0.0), build_hal=build))
+    (t,) = result["trials"]
+    assert t["min_attached_feet"] == 0
+    assert t["no_foot_ticks"] == pytest.approx(0.2 / config.loop.period_s, abs=1)
+    assert t["first_no_foot"]["t_s"] == pytest.approx(0.3, abs=1.5 * config.loop.period_s)
+    assert "no foot attached on" in format_summary(result)
+    fake = FakeController(offset_rad=0.0)
+    nominal = run(run_trials(config, opts, controller=fake, build_hal=fake_builder(1.0)))
+    assert nominal["trials"][0]["no_foot_ticks"] == 0 and nominal["trials"][0]["first_no_foot"] is None
+    assert "no foot attached on" not in format_summary(nominal)

@@ -358,3 +358,11 @@ def test_open_warns_which_servos_hold_without_an_integral_term(emulator, clock):
         bus.close()
     (warn,) = [e for e in logs if e["event"] == "dynamixel_integral_off"]
     assert warn["joints"] == ["M4"] and warn["log_level"] == "warning"
+
+
+def test_open_writes_the_gains_only_after_goal_equals_present_and_torque_is_on(emulator, clock):
+    joints = dict(DEFAULT_JOINTS)
+    joints["M2"] = dataclasses.replace(joints["M2"], position_i_gain=300)
+    make_bus(emulator, clock, joints=joints).open()
+    order = [addr for (i, addr, _) in emulator.writes if i == joints["M2"].id and addr in (116, 64, 82)]
+    assert order == [116, 64, 82]  # a changed gain never acts on a stale goal

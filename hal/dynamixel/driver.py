@@ -9,9 +9,10 @@ Rules:
 - Hold is the safe state: nothing here writes Torque Enable = 0 or any EEPROM item (provisioning is
   the explicit `provision()` below, called only by `avisd servos provision` after confirmation).
 - Open adopts the robot as found: clear a tripped Bus Watchdog, goal := present, then torque on.
-  Before that it writes each joint's configured Position P/I/D Gain (RAM; -1 = leave as found) and reads
-  all three back into `gains`; a servo holding with Position I Gain 0 is logged as a warning (the
-  transitions were tuned against a servo with an integral term). A reboot writes them again.
+  Then it writes each joint's configured Position P/I/D Gain (RAM; -1 = leave as found; after the adopt,
+  so a changed gain acts on no position error) and reads all three back into `gains`; a servo holding
+  with Position I Gain 0 is logged as a warning (the transitions were tuned against a servo with an
+  integral term). A reboot writes them again.
 - Per tick: one read of 126..146 (current, velocity, position, trajectories, voltage, temperature),
   Fast Sync Read first, Sync Read permanently after `FAST_FALLBACK_AFTER` failures that a plain Sync
   Read right after did not share; one Sync Write of Goal Position (116). Torque Enable and Hardware
@@ -214,8 +215,8 @@ class DynamixelServoBus:
             self._write_each(ct.BUS_WATCHDOG, 0)  # clear a trip left by a previous process
             profile_raw = ct.rad_s_to_profile_velocity(self._settings.profile_velocity_rad_s)
             self._write_each(ct.PROFILE_VELOCITY, profile_raw)
-            self._write_gains(self._servos)
             self._adopt(self._servos)
+            self._write_gains(self._servos)  # after goal := present, so a new gain acts on no error
             self._read_status()
             state = self._read_state()
         except BaseException:
@@ -297,10 +298,10 @@ class DynamixelServoBus:
         self._write_one(
             servo, ct.PROFILE_VELOCITY, ct.rad_s_to_profile_velocity(self._settings.profile_velocity_rad_s)
         )
-        self._write_gains([servo])
         servo.hardware_error_raw = servo.reported_error_raw = 0
         servo.alert = False
         self._adopt([servo])
+        self._write_gains([servo])
         if self._watchdog_armed:
             self._write_one(servo, ct.BUS_WATCHDOG, self._watchdog_raw())
         self._read_status()

@@ -80,6 +80,7 @@ class State:
     terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
     prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with
     relief: tuple[float, ...] = (0.0,) * 6  # LoCo's current-relief offsets on the goals M0..M5 (rad)
+    front_wait: int = 0  # ticks the front foot's present landing (in LoCo) waited, magnet on, for IND0 steel
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -213,6 +214,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     )
     om = state.om
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
+    # How long the front foot's present landing waited for steel (magnet on, IND0 not yet metal): a sole
+    # landed over a convex corner finds steel only once pressed (SISN2's late-start [[branch]]). Counted in
+    # LoCo only; 0 while the front foot swings; kept once it holds, until its next release.
+    landing_wait = 0 if om != 1 or not f0 else state.front_wait + (0 if front_holds else 1)
     both_hold = front_holds and hind_holds
     if om == 1 and armed in (2, 4):
         # OM 2 or OM 4 armed (its rule held while a foot swung): LoCo stops advancing (SP 0, below) and the OM
@@ -262,8 +267,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     if entering:
         conds = params.aun.branches[om - 2]
         branch = 0
-        for i, (mx, bmin, _, at, _) in enumerate(conds):
-            if at < 0 and l1 - l0 <= mx and bend >= bmin:  # a seated branch (at >= 0) is chosen below
+        for i, (mx, bmin, _, at, _, wait_min) in enumerate(conds):
+            sensed = l1 - l0 <= mx and bend >= bmin and state.front_wait >= wait_min
+            if at < 0 and sensed:  # a seated branch (at >= 0) is chosen below
                 branch = i + 1
                 break
     else:
@@ -421,7 +427,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
     # lands).
     if om != 1:
-        for i, (_, _, _, at, bend_max) in enumerate(params.aun.branches[om - 2]):
+        for i, (_, _, _, at, bend_max, _) in enumerate(params.aun.branches[om - 2]):
             if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5:
                 m1, m2, m4 = (float(obs.joint_rad[k]) for k in (1, 2, 4))
                 pitch = fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[2]
@@ -497,6 +503,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 bend_low,
                 float(om),
                 float(branch),
+                float(landing_wait),
                 speed,
                 roll,
                 o1,
@@ -553,6 +560,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         terrain=terrain,
         prime_count=prime_count,
         relief=relief,
+        front_wait=landing_wait,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)
 

@@ -8,6 +8,7 @@ front_wait_min_ticks puts the foot down 0.21 m ahead of the hind one instead of 
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 import controller as c
+from controller.loco import fk
 from controller.params import WeightsError
 from tests.fakes import weights_copy
 
@@ -77,9 +79,18 @@ def test_an_armed_om4_starts_with_the_late_branch_only_after_a_waited_front_land
 
 
 def test_the_late_branch_puts_the_front_foot_down_nearer_the_hind_foot() -> None:
-    # Its s2 goals (the lowering) differ from the SISN's own only in M1 and M4, toward a shorter stance.
-    variant = P.aun.branches[2][_late_branch(P) - 1][2]
-    assert not np.array_equal(P.aun.w_in_branch[variant], P.aun.w_in[2])
+    # The lowering's targets (touch_pipe's M1 and M4, find_pipe's M2 held) of the branch against the SISN's
+    # own, through the controller's planar kinematics: about 2 cm shorter (0.20 m against 0.221 at the stops).
+    data = tomllib.loads((Path(c.__file__).parent / "data" / "sisn2.toml").read_text())
+    (late,) = [b["W_D"] for b in data["branch"] if "front_wait_min_ticks" in b]
+    s = P.settings
+
+    def stance_m(wd: dict[str, dict[str, float]]) -> float:
+        m1, m4, m2 = wd["touch_pipe"]["M1"], wd["touch_pipe"]["M4"], wd["find_pipe"]["M2"]
+        return fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, P.loco.offsets)[0]
+
+    shorter_m = stance_m(data["W_D"]) - stance_m(late)
+    assert 0.015 <= shorter_m <= 0.03
 
 
 @pytest.mark.parametrize(

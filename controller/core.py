@@ -345,7 +345,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         and terrain.landing == 0
     ):
         a_f = -corner_ahead_m(l2, bend_low, s)
-        if a_f <= -s.terrain_prime_front_clear_m:
+        if a_f <= -prime_clear_m(s, bend_low):
             (x_m, _, _), _ = _front_poses(s, lp, obs.joint_rad, state.mn)
             dx = _clip(x_m - d_cpg, s.terrain_dx_max_m)
             terrain = Terrain(
@@ -650,6 +650,16 @@ def _tip(s: ControllerSettings, lp: LoCoParams, t: Terrain, foot: int, toe_minus
     # distance per rad (of the tip the pitch limit let through)
     pitch = _clip(t.pitch + tip, lim)
     return replace(t, pitch=pitch, dz=_clip(t.dz + lp.d0_m * (pitch - t.pitch), s.terrain_dz_max_m))
+
+
+def prime_clear_m(s: ControllerSettings, bend_deg: float) -> float:
+    """How far before the bend (sole centre, m) the front sole must stand for LoCo's pipe model to be primed:
+    terrain_prime_front_clear_m (its toe pads still on the old pipe), less what leaves those pads at most
+    terrain_prime_toe_rise_mm up the new pipe, so a shallow bend is primed nearer."""
+    if s.terrain_prime_toe_rise_mm <= 0.0 or bend_deg <= 0.0:
+        return s.terrain_prime_front_clear_m
+    shrink_m = s.terrain_prime_toe_rise_mm / 1000.0 / math.tan(math.radians(bend_deg))
+    return max(0.0, s.terrain_prime_front_clear_m - shrink_m)
 
 
 def clear_m(s: ControllerSettings, theta_rad: float) -> float:

@@ -399,6 +399,28 @@ class ControllerSettings:
             "a prime needs the front sole centre at least this far before the bend", "m", min=0.0, max=0.2
         ),
     )
+    # The clearance shrinks on shallow bends (DEV, issue 5, session 15): a sole centre nearer than 45 mm puts
+    # the toe pads past the corner, but on a +10 pipe 5 mm past is 0.9 mm up. The fixed 45 mm left a window
+    # (IR2 at most 30 mm, i.e. its ray past the corner, and the centre 45..80 mm before it) narrower than a
+    # step at +10: the prime never came (the stance before read IR2 31..32, the next one stood 48 mm
+    # before the corner, estimated 32), the bend was crawled as straight and a front release sprang the
+    # chain (ticks with no foot attached, 4 of 20 trials on seeds 0, 1). With terrain_prime_toe_rise_mm the
+    # front sole may stand as near as terrain_prime_front_clear_m - rise / tan(bend): 31 mm at +10, 36 at
+    # +15, 38 at +20, 41 at +30. Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json):
+    # +10 seeds 0..3 40/40 with no tick without a foot attached (before: 5 trials with such ticks), +15
+    # seeds 0..2 30/30 (27/30, 3), +8 and +12 (seed 0) 10/10 (2 and 1); +5, +20, +25, +33 10/10 and +30,
+    # +34, +35, +36 as before (seed 0); exp1-flange 10/10; exp2-pipeline's first four conditions as before.
+    # The IR2 gate stays: the flat pipe reads 31.9 mm, and in front of a flange, with IR0 at 100..250 mm,
+    # the low neuron would read 23..8 deg from it (by the geometry).
+    terrain_prime_toe_rise_mm: float = field(
+        default=2.5,
+        metadata=_m(
+            "a prime may leave the front toe pads this high up a shallow bend (0: the clearance alone)",
+            "mm",
+            min=0.0,
+            max=20.0,
+        ),
+    )
     terrain_dx_max_m: float = field(
         default=0.06,
         metadata=_m("largest spacing offset new steps and moved landings may take", "m", min=0.0, max=0.2),

@@ -18,7 +18,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import controller as c
-from controller.core import _terrain_track, bend_low_deg, clear_m, corner_ahead_m
+from controller.core import _terrain_track, bend_low_deg, clear_m, corner_ahead_m, prime_clear_m
 from controller.loco import vrn
 from controller.terrain import Terrain
 
@@ -60,10 +60,10 @@ def test_the_low_bend_neuron_reads_0_when_either_ray_sees_nothing() -> None:
 
 
 def _run(
-    ir0_mm: float, ir2_mm: float, ticks: int = 40, state: c.State | None = None
+    ir0_mm: float, ir2_mm: float, ticks: int = 40, state: c.State | None = None, params: c.Params = P
 ) -> tuple[c.State, c.Trace]:
     """Double support at home with the frontal IRs as given (IR1 sees nothing), the sole IRs touching."""
-    st_ = state if state is not None else c.initial_state(P, np.array(P.joint_home))
+    st_ = state if state is not None else c.initial_state(params, np.array(params.joint_home))
     o = c.Obs(
         ir_mm=np.array([ir0_mm, S.mose_none_mm, ir2_mm, 4.0, 4.0, 4.0, 4.0]),
         steel=np.array([1.0, 1.0]),
@@ -73,7 +73,7 @@ def _run(
     )
     trace = None
     for _ in range(ticks):
-        st_, _, trace = c.step(P, st_, o)
+        st_, _, trace = c.step(params, st_, o)
     assert trace is not None
     return st_, trace
 
@@ -95,6 +95,25 @@ def test_a_gentle_bend_ahead_primes_locos_pipe_model_where_it_is(theta: float, c
     later, _ = _run(*readings(theta, corner_m), state=first)
     assert later.terrain.primed and later.terrain.theta == t.theta  # held while both feet stay before it
     assert later.om == 1  # no transition: MoSe leaves it to LoCo
+
+
+@pytest.mark.parametrize(("theta", "corner_m", "primed"), [(10.0, 0.035, True), (10.0, 0.028, False)])
+def test_a_shallow_bend_is_primed_nearer_its_corner(theta: float, corner_m: float, primed: bool) -> None:
+    # +10: the toe pads may stand 2.5 mm up the new pipe (terrain_prime_toe_rise_mm), so the front sole
+    # centre may be 31 mm before the corner, not 45 (a 45 mm clearance missed the prime at +10, session 15).
+    assert prime_clear_m(S, theta) == pytest.approx(0.045 - 0.0025 / math.tan(math.radians(theta)))
+    st_, _ = _run(*readings(theta, corner_m))
+    assert st_.terrain.primed == primed
+    fixed = c.load_params(replace(S, terrain_prime_toe_rise_mm=0.0))
+    with_clearance_only, _ = _run(*readings(theta, corner_m), params=fixed)
+    assert not with_clearance_only.terrain.primed
+
+
+def test_the_prime_clearance_stays_whole_on_steeper_bends() -> None:
+    full = S.terrain_prime_front_clear_m
+    assert prime_clear_m(S, 30.0) > prime_clear_m(S, 20.0) > prime_clear_m(S, 10.0)
+    assert prime_clear_m(S, 30.0) >= full - 0.005  # at +30, 5 mm past the corner is 2.9 mm up
+    assert prime_clear_m(replace(S, terrain_prime_toe_rise_mm=0.0), 10.0) == full
 
 
 def test_no_prime_within_moses_refractory_time_after_a_transition() -> None:

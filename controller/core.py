@@ -15,15 +15,16 @@ Rules:
   (the waiting foot is tipped by its toe/heel IRs, steps again if it is stuck, and once it holds the gait
   waits for it to lie flat; the next seated pose then fits a one-bend pipe that later swings follow), or
   when the low bend-angle neuron (IR0 and IR2) reads a gentle concave bend ahead in double support: the
-  model is then primed with that bend before the front foot reaches it, and MoSe fires no rule until LoCo
-  has crossed it. A run with neither (every shipped scenario's nominal crossings) keeps State.terrain at
-  STRAIGHT and commands the straight-pipe IK (plus the current relief's offsets below, where a joint
-  strains in double support).
+  model is then primed with that bend before the front foot reaches it (prime_clear_m), and MoSe fires no
+  rule until LoCo has crossed it. A run with neither (every shipped scenario's nominal crossings) keeps
+  State.terrain at STRAIGHT and commands the straight-pipe IK (plus the current relief's offsets below,
+  where a joint strains in double support).
 - LoCo's current relief (ControllerSettings loco_relief_*): while both feet hold, a pitch joint (M1, M2,
   M4) whose present current (obs.current_a) exceeds the bound has its goal eased against that current, a
   bounded offset that decays once a foot is free; a SISN starts LoCo again from none.
-- A SISN's [[branch]] keyframes are chosen once, from the frontal IRs on the tick MoSe enables it, or for
-  a seated branch from the measured joints on the tick its state starts (the bend the seated feet span).
+- A SISN's [[branch]] keyframes are chosen once, from the frontal IRs and how long the front foot's
+  present landing waited for IND0 steel (State.front_wait) on the tick MoSe enables it, or for a seated
+  branch from the measured joints on the tick its state starts (the bend the seated feet span).
 - Trace values are one flat float array in `params.trace_names` order (names fixed per Params).
 """
 

@@ -22,6 +22,22 @@ from hal.ports import Hal, JointState, MagnetState, PortStats, SensorFrame
 HOME_RAD = np.array([0.0, -0.9, 1.54, 0.0, -0.85, 0.0])
 
 
+def controller_obs(
+    ir: tuple[float, ...] = (0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0),
+    steel: tuple[float, float] = (1.0, 1.0),
+    roll: float = 0.0,
+    magnets: tuple[bool, bool] = (True, True),
+) -> Obs:
+    """One controller observation at the published home pose (HOME_RAD): IRs in mm, IND levels, roll."""
+    return Obs(
+        ir_mm=np.array(ir, dtype=float),
+        steel=np.array(steel, dtype=float),
+        roll_rad=roll,
+        joint_rad=HOME_RAD.copy(),
+        magnet_on=magnets,
+    )
+
+
 class ManualClock:
     """A monotonic clock (hal.ports.Clock) that moves only when a test sets `t_s`."""
 

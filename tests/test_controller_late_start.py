@@ -18,20 +18,11 @@ import pytest
 import controller as c
 from controller.loco import fk
 from controller.params import WeightsError
-from tests.fakes import weights_copy
+from tests.fakes import controller_obs, weights_copy
 
 P = c.load_params()
 DROP = (0.0, 0.0, 120.0, 4.0, 4.0, 4.0, 4.0)  # IR0/IR1 see nothing, IR2 far below: the pipe falls away
-
-
-def _obs(steel: tuple[float, float] = (1.0, 1.0), ir: tuple[float, ...] = (0, 0, 32, 4, 4, 4, 4)) -> c.Obs:
-    return c.Obs(
-        ir_mm=np.array(ir, dtype=float),
-        steel=np.array(steel),
-        roll_rad=0.0,
-        joint_rad=np.array(P.joint_home),
-        magnet_on=(True, True),
-    )
+FLAT = (0.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0)  # the straight pipe ahead
 
 
 def _late_branch(p: c.Params) -> int:
@@ -50,7 +41,7 @@ def test_the_front_landing_wait_counts_ticks_without_steel_and_ends_at_the_next_
         landed = mag[0] and not mags[-1][0] if mags else False
         no_steel = 20 if landed else max(no_steel - 1, 0)
         steel = (0.0 if no_steel else 1.0, 1.0)
-        st_, cmd, trace = c.step(P, st_, replace(_obs(steel=steel), magnet_on=mag))
+        st_, cmd, trace = c.step(P, st_, controller_obs(ir=FLAT, steel=steel, magnets=mag))
         assert trace["mose.front_wait"] == st_.front_wait  # a recording shows it
         mags.append(mag)
         waits.append(st_.front_wait)
@@ -72,7 +63,7 @@ def test_an_armed_om4_starts_with_the_late_branch_only_after_a_waited_front_land
 ) -> None:
     st_ = c.initial_state(P, np.array(P.joint_home))
     st_ = replace(st_, armed=4, front_wait=wait)
-    nxt, _, trace = c.step(P, st_, _obs(ir=DROP))
+    nxt, _, trace = c.step(P, st_, controller_obs(ir=DROP))
     assert nxt.om == 4
     assert nxt.branch == (_late_branch(P) if late else 0)
     assert trace["mose.branch"] == nxt.branch

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import controller as c
 from controller.params import SISN_NEURONS
+from tests.fakes import controller_obs
 
 P = c.load_params()
 # A flange ahead as MoSe's OM 5 rule sees it (IR0 21..40 mm, nothing above, the pipe under IR2), and
@@ -19,15 +20,7 @@ P = c.load_params()
 FLANGE = (30.0, 0.0, 32.0, 4.0, 4.0, 4.0, 4.0)
 P5 = c.load_params(c.ControllerSettings(mose_backoff_mm=0.0))
 
-
-def obs(ir=(0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0), steel=(1.0, 1.0), roll=0.0, magnets=(True, True)) -> c.Obs:
-    return c.Obs(
-        ir_mm=np.array(ir, dtype=float),
-        steel=np.array(steel, dtype=float),
-        roll_rad=roll,
-        joint_rad=P.joint_home.copy(),
-        magnet_on=magnets,
-    )
+obs = controller_obs  # one observation at home (tests/fakes.py)
 
 
 def run(observations, state=None, params=None):

@@ -375,7 +375,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         )
         td = 0.0 if refit else td
     dz = swing_lift(x2, s.em_overlap, s.lift_m) * min(1.0, abs(speed) / sp_lift if sp_lift > 0 else 0.0) - td
-    rx, rz, rp = _terrain_pose(terrain, d_cpg)
+    rx, rz, rp = _terrain_pose(terrain, d_cpg, s.terrain_swing_reach_m if x2 > s.em_overlap else 0.0)
     m1, m2, m4 = ik_pose(rx, rz + dz, rp, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)
     # AN: one leaky-integrator neuron on the filtered roll. Its output c steers a crab step: the yaw joints
     # M0/M5 swing the free foot sideways toward the pipe crown within each CPG cycle (phase u, 0 when
@@ -566,12 +566,13 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)
 
 
-def _terrain_pose(t: Terrain, d_cpg: float) -> tuple[float, float, float]:
-    """LoCo's commanded relative pose (front sole in the hind-sole frame) before the swing lift and press."""
+def _terrain_pose(t: Terrain, d_cpg: float, front_reach_m: float) -> tuple[float, float, float]:
+    """LoCo's commanded relative pose (front sole in the hind-sole frame) before the swing lift and press;
+    front_reach_m > 0 while the front foot swings, which then clears a concave bend (terrain.swing_point)."""
     if t.theta == 0.0:
         x, z, p = d_cpg + t.dx, 0.0, 0.0
     else:
-        x, z, p = relative_pose(t.a_hind, t.a_front, t.theta)
+        x, z, p = relative_pose(t.a_hind, t.a_front, t.theta, front_reach_m)
     return x, z + t.dz, p + t.pitch
 
 

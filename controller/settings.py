@@ -421,6 +421,30 @@ class ControllerSettings:
             max=20.0,
         ),
     )
+    # The front swing clears a concave bend (DEV, issue 5, session 16). A primed front foot standing 5..6 cm
+    # before the corner lifted flat, and the end of its cap (6 cm from the sole centre, 1.5 cm past the toe
+    # pads) ran into the rising pipe: M2 stalled at 4.4 A, the toe dragged instead of lifting and the pull
+    # pried the hind sole 4 mm off (+33 seed 1, 5 of 10 trials with ticks without a foot attached; recorded
+    # trial 1). While the front foot swings, its pose over the bend now follows terrain.swing_point: within
+    # terrain_swing_reach_m of the corner its pitch blends to the new pipe's and its centre rises until toe
+    # and heel clear both segments. The hind swing keeps `point`: the same blend for it left M1 on its
+    # limit while the hind crossed, and pried the front foot off (+30 seed 1, 4 of 10 trials); a longer
+    # blend for it (0.10, 0.15 m) lost +33 seed 0 trials (8/10, 7/10). Measured (avisd sim exp1-plus45
+    # --bend-deg D --trials 10 --seed S --json), crossed and trials with ticks without a foot attached, before
+    # -> after: +33 s1 10/10, 5 -> 10/10, 0; +30 s1 10/10, 1 -> 10/10, 0; +30 s0 9/10 -> 10/10; +34 s0 and s1
+    # 9/10, 3/10 (4) -> 7/10 (1), 7/10 (2); +35 s1 6/10 (5) -> 7/10 (3); +35 s0 4/10 -> 6/10; +36 s0 3/10 ->
+    # 4/10; +33 s0 10/10 -> 9/10 (1: the hind's crossing, M1 on its limit). +5 to +25 (seeds 0, 1), +37, +38,
+    # +60, exp1-plus45, exp1-plus90, exp1-flange: 10/10 each with none, as before.
+    terrain_swing_reach_m: float = field(
+        default=0.065,
+        metadata=_m(
+            "a front foot swinging over a concave bend keeps this far (its cap's end, from the sole centre)"
+            " clear of both pipes (0: off)",
+            "m",
+            min=0.0,
+            max=0.2,
+        ),
+    )
     terrain_dx_max_m: float = field(
         default=0.06,
         metadata=_m("largest spacing offset new steps and moved landings may take", "m", min=0.0, max=0.2),

@@ -9,7 +9,8 @@ Rules:
 - A foot's sole centre at arc a sits on the first segment (pitch 0) for a <= 0, on the second (pitch theta)
   for a > 0. Its pads lie +-pad_x along the sole, so a foot whose centre lands within pad_x of the bend
   bridges it (concave: both ends touch, the middle, where the inductive sensor is, stays off the steel);
-  `landing_arc` moves such a landing clear.
+  `landing_arc` moves such a landing clear. A seated foot follows `point`; a front foot in its swing
+  follows `swing_point`, which turns it toward the new pipe and lifts it over the corner.
 - Relative pose = the front sole in the hind-sole frame, the (x, z, pitch) of `loco.fk` / `loco.ik_pose`.
 """
 
@@ -57,10 +58,29 @@ def point(a_m: float, theta_rad: float) -> tuple[float, float, float]:
     return a_m * math.cos(theta_rad), a_m * math.sin(theta_rad), theta_rad
 
 
-def relative_pose(a_hind_m: float, a_front_m: float, theta_rad: float) -> tuple[float, float, float]:
-    """The front sole at arc a_front in the frame of the hind sole at arc a_hind."""
+def swing_point(a_m: float, theta_rad: float, reach_m: float) -> tuple[float, float, float]:
+    """(x, z, pitch) of a swinging foot's sole centre at arc a over a concave bend: `point`, except while
+    one end of the foot (reach_m from the centre along the sole) would be past the bend and the other not
+    (|a| < reach_m). There the pitch blends linearly from the first segment's to the second's, and the
+    centre rises until both ends clear both segments (the ground max(0, x) tan(theta) is convex, so a sole
+    whose two ends clear it clears it everywhere): the toe does not run into the rising pipe."""
+    if theta_rad <= 0.0 or reach_m <= 0.0 or abs(a_m) >= reach_m:
+        return point(a_m, theta_rad)
+    p = theta_rad * (a_m + reach_m) / (2.0 * reach_m)
+    x = a_m if a_m <= 0.0 else a_m * math.cos(theta_rad)
+    slope = math.tan(theta_rad)
+    cp, sp = reach_m * math.cos(p), reach_m * math.sin(p)
+    z = max(max(0.0, x + cp) * slope - sp, max(0.0, x - cp) * slope + sp, point(a_m, theta_rad)[1])
+    return x, z, p
+
+
+def relative_pose(
+    a_hind_m: float, a_front_m: float, theta_rad: float, front_reach_m: float = 0.0
+) -> tuple[float, float, float]:
+    """The front sole at arc a_front in the frame of the hind sole at arc a_hind; a front foot in its swing
+    (front_reach_m > 0) follows `swing_point` over a concave bend."""
     hx, hz, hp = point(a_hind_m, theta_rad)
-    fx, fz, fp = point(a_front_m, theta_rad)
+    fx, fz, fp = swing_point(a_front_m, theta_rad, front_reach_m)
     dx, dz = fx - hx, fz - hz
     c, s = math.cos(hp), math.sin(hp)
     return dx * c + dz * s, -dx * s + dz * c, fp - hp

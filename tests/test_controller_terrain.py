@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from controller import load_params
 from controller.loco import fk, ik, ik_pose
-from controller.terrain import fit, landing_arc, relative_pose
+from controller.terrain import fit, landing_arc, point, relative_pose, swing_point
 
 P = load_params()
 S = P.settings
@@ -73,3 +73,44 @@ def test_fit_sees_no_bend_in_a_pose_too_level_or_one_no_bend_between_the_feet_ex
 )
 def test_a_landing_within_the_clearance_of_the_bend_is_moved_clear(a_land, prefer_past, expected):
     assert landing_arc(a_land, 0.06, prefer_past) == pytest.approx(expected)
+
+
+CAP_HALF_M = 0.06  # the simulated foot cap's half-length (hal.sim foot_length_m 0.12): its ends hit first
+
+
+def _ends_clearance_m(x: float, z: float, p: float, theta: float, half_m: float) -> float:
+    """How far the lower of the two ends of a sole at (x, z, pitch), half_m from its centre, stands above the
+    ground of a concave bend at x = 0 (max(0, x) tan(theta)); negative: inside a pipe."""
+    ends = [(x + k * half_m * math.cos(p), z + k * half_m * math.sin(p)) for k in (-1.0, 1.0)]
+    return min(ez - max(0.0, ex) * math.tan(theta) for ex, ez in ends)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(0.05, 0.7), st.floats(-0.1, 0.1), st.floats(0.03, 0.1))
+def test_a_swinging_foot_clears_a_concave_bend_with_both_ends(theta, a, reach):
+    x, z, p = swing_point(a, theta, reach)
+    assert _ends_clearance_m(x, z, p, theta, reach) >= -1e-9
+    assert 0.0 <= p <= theta
+
+
+@given(st.floats(0.05, 0.7), st.floats(0.03, 0.1))
+def test_the_swing_pose_is_the_seated_one_where_the_foot_is_clear_of_the_bend(theta, reach):
+    for a in (-reach - 0.02, -reach, reach, reach + 0.02):
+        assert swing_point(a, theta, reach) == pytest.approx(point(a, theta), abs=1e-9)
+    assert swing_point(-0.01, -theta, reach) == point(-0.01, -theta)  # a convex bend: nothing to run into
+    assert swing_point(-0.01, theta, 0.0) == point(-0.01, theta)  # off
+
+
+def test_a_flat_front_foot_5_cm_before_a_33_degree_corner_would_dig_its_cap_into_the_new_pipe():
+    """Why the swing needs it (+33 seed 1, recorded): the seated pose moved forward puts the cap's end into
+    the rising pipe, the swing pose does not."""
+    theta, a_hind = math.radians(33.0), -0.30
+    worst_flat = worst_swing = 1.0
+    for i in range(61):
+        a_front = -0.065 + i * 0.13 / 60
+        fx, fz, fp = relative_pose(a_hind, a_front, theta)
+        sx, sz, sp = relative_pose(a_hind, a_front, theta, S.terrain_swing_reach_m)
+        worst_flat = min(worst_flat, _ends_clearance_m(a_hind + fx, fz, fp, theta, CAP_HALF_M))
+        worst_swing = min(worst_swing, _ends_clearance_m(a_hind + sx, sz, sp, theta, CAP_HALF_M))
+    assert worst_flat < -0.005  # 5 mm and more into the pipe
+    assert worst_swing >= -1e-9

@@ -56,3 +56,14 @@ def test_a_5_degree_concave_bend_is_crawled_with_a_foot_attached_at_every_tick()
     assert trial["success"], trial["failure"]
     assert trial["transitions"] == []
     assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
+def test_a_front_foot_swinging_from_just_before_a_33_degree_corner_clears_it() -> None:
+    # The front foot, primed, stood 5..6 cm before the corner; lifted flat, its cap's end ran into the rising
+    # pipe, M2 stalled, the toe dragged and the pull pried the hind sole off (this draw, seed 1 trial 1: 3
+    # ticks with no foot attached, at 83.9 s, before the front swing followed terrain.swing_point).
+    trial = one_trial(bend_variant("exp1-plus45", 33.0), seed=1, trial=1)
+    assert trial["success"], trial["failure"]
+    assert trial["transitions"] == []
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0

@@ -632,7 +632,7 @@ def _terrain_wait(
         bridge = t.bridge + 1
         if (
             bridge >= s.terrain_bridge_ticks
-            and abs(t.dx + sign * s.terrain_restep_m) <= s.terrain_dx_max_m + 1e-9
+            and abs(t.dx + sign * s.terrain_restep_m) <= stretch_m(s, t.theta)[0] + 1e-9
         ):
             return replace(t, bridge=0, restep=1), False  # the caller drops the press as the step starts
         # still stuck, or no step left within the spacing offset's limit: wait, not pressed
@@ -664,12 +664,28 @@ def prime_clear_m(s: ControllerSettings, bend_deg: float) -> float:
     return max(0.0, s.terrain_prime_front_clear_m - shrink_m)
 
 
+def _steepness(s: ControllerSettings, theta_rad: float) -> float:
+    """0 for bends up to terrain_clear_steep_from_deg, 1 from terrain_clear_steep_full_deg, linear between."""
+    lo, hi = s.terrain_clear_steep_from_deg, s.terrain_clear_steep_full_deg
+    return min(1.0, max(0.0, (abs(math.degrees(theta_rad)) - lo) / (hi - lo))) if hi > lo else 0.0
+
+
 def clear_m(s: ControllerSettings, theta_rad: float) -> float:
     """How far (sole centre) a landing keeps from a bend of theta_rad: terrain_clear_m, rising linearly to
     terrain_clear_steep_m between the bends terrain_clear_steep_from_deg and terrain_clear_steep_full_deg."""
-    lo, hi = s.terrain_clear_steep_from_deg, s.terrain_clear_steep_full_deg
-    f = min(1.0, max(0.0, (abs(math.degrees(theta_rad)) - lo) / (hi - lo))) if hi > lo else 0.0
-    return s.terrain_clear_m + f * (s.terrain_clear_steep_m - s.terrain_clear_m)
+    return s.terrain_clear_m + _steepness(s, theta_rad) * (s.terrain_clear_steep_m - s.terrain_clear_m)
+
+
+def stretch_m(s: ControllerSettings, theta_rad: float) -> tuple[float, float]:
+    """(largest spacing offset, largest moved-landing spacing) on a bend of theta_rad, in m: those of a
+    straight pipe (terrain_dx_max_m, terrain_spacing_max_m), growing on a concave bend as the clearance does
+    to terrain_dx_max_steep_m and terrain_spacing_max_steep_m, so the feet can straddle it with M1 and M4
+    off their limits."""
+    f = _steepness(s, theta_rad) if theta_rad > 0.0 else 0.0
+    return (
+        s.terrain_dx_max_m + f * (s.terrain_dx_max_steep_m - s.terrain_dx_max_m),
+        s.terrain_spacing_max_m + f * (s.terrain_spacing_max_steep_m - s.terrain_spacing_max_m),
+    )
 
 
 def _clip(x: float, lim: float) -> float:
@@ -741,7 +757,7 @@ def _terrain_track(
             if (
                 bend is not None
                 and abs(bend[0]) <= s.terrain_pitch_max_rad
-                and abs(bend[2] - bend[1] - d_cpg) <= lim_x + s.terrain_fit_slack_m
+                and abs(bend[2] - bend[1] - d_cpg) <= stretch_m(s, bend[0])[0] + s.terrain_fit_slack_m
             ):
                 theta, a_h, a_f = bend
                 dx = (a_f - a_h) - d_cpg
@@ -755,6 +771,7 @@ def _terrain_track(
                     pitch=_clip(p_m, s.terrain_pitch_max_rad),
                 )
     clear = clear_m(s, t.theta)  # the bend is fixed from here on in this tick
+    dx_max, spacing_max = stretch_m(s, t.theta)
     if t.theta == 0.0:
         dx_goal = 0.0 if t.dz == 0.0 and t.pitch == 0.0 else t.dx_goal
     else:
@@ -763,7 +780,7 @@ def _terrain_track(
         d_e, d_c = lp.d0_m + s.stride_gain_m * max(v_a, v_b), lp.d0_m + s.stride_gain_m * min(v_a, v_b)
         if lift_off[0]:  # the front lands at the extended spacing
             a_land = landing_arc(t.a_hind + d_e + t.dx, clear, True)
-            if a_land - t.a_hind > s.terrain_spacing_max_m:
+            if a_land - t.a_hind > spacing_max:
                 a_land = landing_arc(t.a_hind + d_e + t.dx, clear, False)
             dx_goal = a_land - t.a_hind - d_e
         elif lift_off[1]:  # the hind lands at the contracted spacing
@@ -771,7 +788,7 @@ def _terrain_track(
             if t.a_front - a_land < s.terrain_spacing_min_m:
                 a_land = landing_arc(t.a_front - d_c - t.dx, clear, False)
             dx_goal = t.a_front - a_land - d_c
-    dx_goal = _clip(dx_goal, s.terrain_dx_max_m)
+    dx_goal = _clip(dx_goal, dx_max)
     dx = t.dx
     if free[0] or free[1]:
         r = s.terrain_dx_rate_m

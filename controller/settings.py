@@ -519,6 +519,46 @@ class ControllerSettings:
     # 0.7 rad (40 deg), not 0.6: a +33 bend needs the front sole pitched past 0.6 against the hind in the
     # crossing (0.6: 14/20, 0.7: 20/20, seeds 0-1); flange, +-45, +90, +5..+30, -5, -10, +60, +80, straight
     # and exp2-pipeline measured the same (trial JSON: same outcomes, times and COT).
+    # Steeper bends may stretch the feet farther apart (DEV, issue 5, session 16). Straddling a +33..+36
+    # concave corner (hind foot on the old pipe, front on the new one) M1 and M4 run onto their -1.4 rad
+    # limits unless the chain is stretched: with the hind 12 cm before the corner the front must stand about
+    # 28 cm past it, a spacing of 0.40..0.41 (IK of the seated pose). With the spacing offset capped at
+    # +-6 cm and the spacing at 0.40, the hind's crossing (recorded, +33 seed 2 trial 3, +33 seed 0 trial
+    # 7) left M1 on its limit, its landing fell short into the corner, and the front foot was pried off;
+    # the front's first step past the corner left M4 on its limit for the hind's next swing (+34 seed 0
+    # trial 1, M2 overload). Both limits now grow with the bend, as the clearance does (from
+    # terrain_clear_steep_from_deg to terrain_clear_steep_full_deg), to terrain_dx_max_steep_m and
+    # terrain_spacing_max_steep_m: 0.07 / 0.415 m at +34, 0.08 / 0.43 m from +35. For every bend at once
+    # they cost +30 seed 1 and +33 seed 1 4 and 3 of 10 (a front landed too far to seat, or M2 overloads).
+    # Measured (avisd sim exp1-plus45 --bend-deg D --trials 10 --seed S --json), crossed and trials with ticks
+    # without a foot attached, the swing clearance alone -> with the steep limits: +33 seeds 0..3 36/40, 3
+    # -> 40/40, 0; +34 seeds 0..2 21/30, 5 -> 29/30, 0; +35 seeds 0..1 13/20, 4 -> 20/20, 0; +36 seed 0
+    # 4/10 -> 7/10 (seeds 0..2 22/30, 2); +30 seeds 0..2 29/30, 1, the same. +5..+25, +37..+40, +60, -5,
+    # -10, exp1-plus45, -minus45, -plus90, the elbow and the incline's bevel: the same.
+    # Tried and not kept (session 16): landings moved to the nearest arc whose seated pose keeps M1, M2, M4
+    # 0.05 rad inside their limits (within +-6 cm there was none where it mattered: the same runs); the
+    # hind's pitch blended toward the new pipe over its crossing (terrain.swing_point for the hind foot):
+    # M1 stayed off its limit, but +33..+35 lost 1..2 trials each (a landing short of the clearance,
+    # tilted, did not seat).
+    terrain_dx_max_steep_m: float = field(
+        default=0.08,
+        metadata=_m(
+            "largest spacing offset on a concave bend at terrain_clear_steep_full_deg and up",
+            "m",
+            min=0.0,
+            max=0.15,
+        ),
+    )
+    terrain_spacing_max_steep_m: float = field(
+        default=0.43,
+        metadata=_m(
+            "largest feet spacing a moved landing may take on a concave bend at terrain_clear_steep_full_deg"
+            " and up",
+            "m",
+            min=0.1,
+            max=0.47,
+        ),
+    )
     terrain_pitch_max_rad: float = field(
         default=0.7,
         metadata=_m("largest adopted pitch of the front sole against the hind", "rad", min=0.0, max=1.2),
@@ -647,6 +687,14 @@ class ControllerSettings:
                 raise ValueError(f"om{om}_bend_min_deg: must not exceed om{om}_bend_max_deg ({hi}), got {lo}")
         if self.link1_m + self.link2_m <= 0.0:
             raise ValueError("link2_m: links must have positive length")
+        for steep, flat in (
+            ("terrain_dx_max_steep_m", "terrain_dx_max_m"),
+            ("terrain_spacing_max_steep_m", "terrain_spacing_max_m"),
+        ):
+            if getattr(self, steep) < getattr(self, flat):
+                raise ValueError(
+                    f"{steep}: must not be below {flat} ({getattr(self, flat)}), got {getattr(self, steep)}"
+                )
 
     def mose_bend_windows(self) -> tuple[tuple[float, float], ...]:
         """The bend-angle neuron's (lo, hi) window per OM 2..5, degrees."""

@@ -18,8 +18,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import controller as c
-from controller.core import _terrain_track, bend_low_deg, clear_m, corner_ahead_m, prime_clear_m
+from controller.core import _terrain_track, bend_low_deg, clear_m, corner_ahead_m, prime_clear_m, stretch_m
 from controller.loco import vrn
+from controller.settings import ControllerSettings
 from controller.terrain import Terrain
 
 P = c.load_params()
@@ -191,3 +192,25 @@ def test_landings_keep_farther_clear_of_steeper_bends() -> None:
     assert S.terrain_clear_m < clear_m(S, math.radians((lo + hi) / 2)) < S.terrain_clear_steep_m
     assert clear_m(S, math.radians(-45.0)) == clear_m(S, math.radians(45.0))
     assert clear_m(S, 0.0) == S.terrain_clear_m  # gentle bends and straight pipes: unchanged
+
+
+def test_the_feet_may_stretch_farther_apart_only_on_steep_concave_bends() -> None:
+    # (spacing offset, spacing) limits: a straight pipe's up to terrain_clear_steep_from_deg and on convex
+    # bends, the steep ones from terrain_clear_steep_full_deg, growing in between like the clearance.
+    flat = (S.terrain_dx_max_m, S.terrain_spacing_max_m)
+    steep = (S.terrain_dx_max_steep_m, S.terrain_spacing_max_steep_m)
+    assert flat[0] < steep[0] and flat[1] < steep[1]
+    lo, hi = S.terrain_clear_steep_from_deg, S.terrain_clear_steep_full_deg
+    for deg in (0.0, 10.0, 30.0, lo, -45.0, -90.0):
+        assert stretch_m(S, math.radians(deg)) == pytest.approx(flat)
+    for deg in (hi, 36.0, 45.0):
+        assert stretch_m(S, math.radians(deg)) == pytest.approx(steep)
+    mid = stretch_m(S, math.radians((lo + hi) / 2))
+    assert flat[0] < mid[0] < steep[0] and flat[1] < mid[1] < steep[1]
+
+
+def test_a_steep_limit_below_the_straight_one_is_refused_by_its_key() -> None:
+    with pytest.raises(ValueError, match="terrain_spacing_max_steep_m"):
+        ControllerSettings(terrain_spacing_max_steep_m=0.3).validate()
+    with pytest.raises(ValueError, match="terrain_dx_max_steep_m"):
+        ControllerSettings(terrain_dx_max_steep_m=0.02).validate()

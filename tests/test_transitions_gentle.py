@@ -67,3 +67,17 @@ def test_a_front_foot_swinging_from_just_before_a_33_degree_corner_clears_it() -
     assert trial["transitions"] == []
     assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
     assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
+def test_the_feet_straddle_a_35_degree_corner_stretched_enough_for_the_hind_to_cross() -> None:
+    # Straddling a steep concave corner with the spacing offset capped at 6 cm and the spacing at 0.40 m, the
+    # front foot got no farther than about 25 cm past it and the hind no nearer than 14 cm before it; the
+    # hind's crossing then left M1 on its limit and its landing short, bridging the corner (recorded at +33
+    # seed 0 trial 7). This draw, +35 seed 0 trial 1, ended in an M2 overload. With the steep limits
+    # (ControllerSettings terrain_*_steep_m) the front stands 31..34 cm past the corner (+33, 8 trials) and
+    # the hind crosses from 7..9 cm before it.
+    trial = one_trial(bend_variant("exp1-plus45", 35.0), seed=0, trial=1)
+    assert trial["success"], trial["failure"]
+    assert trial["transitions"] == []
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0

@@ -25,6 +25,13 @@ from tests.sim_trials import bend_variant, one_trial
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs mujoco")
 
 
+def _assert_loco_crossed_with_a_foot_always_attached(trial: dict[str, Any]) -> None:
+    assert trial["success"], trial["failure"]
+    assert trial["transitions"] == []  # no SISN ran: LoCo crossed it
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+
+
 @pytest.fixture(scope="module")
 def minus5() -> dict[str, Any]:
     return one_trial(bend_variant("exp1-minus45", -5.0), seed=0)
@@ -52,10 +59,7 @@ def test_a_5_degree_concave_bend_is_crawled_with_a_foot_attached_at_every_tick()
     # Below the prime (7.5 deg) LoCo crawls a +5 bend as a straight pipe; in double support across it M2
     # strained at 4.4 A against the two magnets, and the front release sprang the chain off the hind seat
     # (this draw, seed 0 trial 0, had ticks with no foot attached before the current relief).
-    trial = one_trial(bend_variant("exp1-plus45", 5.0), seed=0)
-    assert trial["success"], trial["failure"]
-    assert trial["transitions"] == []
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _assert_loco_crossed_with_a_foot_always_attached(one_trial(bend_variant("exp1-plus45", 5.0), seed=0))
 
 
 def test_a_front_foot_swinging_from_just_before_a_33_degree_corner_clears_it() -> None:
@@ -63,10 +67,7 @@ def test_a_front_foot_swinging_from_just_before_a_33_degree_corner_clears_it() -
     # pipe, M2 stalled, the toe dragged and the pull pried the hind sole off (this draw, seed 1 trial 1: 3
     # ticks with no foot attached, at 83.9 s, before the front swing followed terrain.swing_point).
     trial = one_trial(bend_variant("exp1-plus45", 33.0), seed=1, trial=1)
-    assert trial["success"], trial["failure"]
-    assert trial["transitions"] == []
-    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _assert_loco_crossed_with_a_foot_always_attached(trial)
 
 
 def test_the_feet_straddle_a_35_degree_corner_stretched_enough_for_the_hind_to_cross() -> None:
@@ -77,7 +78,4 @@ def test_the_feet_straddle_a_35_degree_corner_stretched_enough_for_the_hind_to_c
     # (ControllerSettings terrain_*_steep_m) the front stands 31..34 cm past the corner (+33, 8 trials) and
     # the hind crosses from 7..9 cm before it.
     trial = one_trial(bend_variant("exp1-plus45", 35.0), seed=0, trial=1)
-    assert trial["success"], trial["failure"]
-    assert trial["transitions"] == []
-    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
-    assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
+    _assert_loco_crossed_with_a_foot_always_attached(trial)

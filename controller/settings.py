@@ -520,11 +520,13 @@ class ControllerSettings:
     # crossing (0.6: 14/20, 0.7: 20/20, seeds 0-1); flange, +-45, +90, +5..+30, -5, -10, +60, +80, straight
     # and exp2-pipeline measured the same (trial JSON: same outcomes, times and COT).
     # Steeper bends may stretch the feet farther apart (DEV, issue 5, session 16). Straddling a +33..+36
-    # concave corner (hind foot on the old pipe, front on the new one) M1 and M4 run onto their -1.4 rad
-    # limits unless the chain is stretched: with the hind 12 cm before the corner the front must stand about
-    # 28 cm past it, a spacing of 0.40..0.41 (IK of the seated pose). With the spacing offset capped at
-    # +-6 cm and the spacing at 0.40, the hind's crossing (recorded, +33 seed 2 trial 3, +33 seed 0 trial
-    # 7) left M1 on its limit, its landing fell short into the corner, and the front foot was pried off;
+    # concave corner (hind foot on the old pipe, front on the new one), the nearer the hind stands to the
+    # corner the farther the front must be past it for M1 and M4 to stay off their -1.4 rad limits: with
+    # the hind 8 cm before a +33 corner, M1 keeps 0.1 rad only with the front 32 cm past it, a spacing of
+    # 0.40 (IK of the seated pose). With the spacing offset capped at +-6 cm and the spacing at 0.40 the
+    # front got no farther than 25 cm, the hind no nearer than 14 cm, and the hind's crossing from there
+    # (recorded, +33 seed 2 trial 3, +33 seed 0 trial 7) left M1 on its limit; its landing, held back by
+    # the same cap, fell short of the clearance onto the corner, and the front foot was pried off;
     # the front's first step past the corner left M4 on its limit for the hind's next swing (+34 seed 0
     # trial 1, M2 overload). Both limits now grow with the bend, as the clearance does (from
     # terrain_clear_steep_from_deg to terrain_clear_steep_full_deg), to terrain_dx_max_steep_m and

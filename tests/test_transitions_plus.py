@@ -112,6 +112,15 @@ def test_a_37_degree_bevel_is_crossed_by_sisn1s_shallow_branch() -> None:
     _crossed_cleanly(trial, om=3)
 
 
+def test_sisn1_contracts_over_a_37_degree_bevel_with_a_foot_attached_at_every_tick() -> None:
+    # sisn1.toml [W_E_rs] head_look_up: this draw (seed 1 trial 1) dragged the released hind foot along the
+    # pipe in s2 with M2 at stall, and the front foot, gripped just after sliding back, peeled: 44 ticks
+    # without a foot attached, then an M1 overload in s12. M2 now folds faster, so the hind foot lifts first.
+    trial = one_trial(bend_variant("exp1-plus45", 37.0), seed=1, trial=1)
+    _crossed_cleanly(trial, om=3)
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+
+
 @pytest.fixture(scope="module")
 def plus85() -> dict[str, Any]:
     # Seed 17 draws a trial in which the 3.5 cm hind lift of s18 (before sisn0.toml DEV 7f) pried the front

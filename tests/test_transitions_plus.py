@@ -3,7 +3,8 @@
 exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
 MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); a 75-degree bevel is OM 3, told from
-a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g); an 80-degree
+a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g), and on a 78-degree
+one without prying the front foot open as the hind foot swings (DEV 7k); an 80-degree
 bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-degree one on a draw where
 lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
 37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
@@ -168,6 +169,15 @@ def test_a_75_degree_bevel_is_crossed_by_sisn1_and_the_robot_reaches_the_goal(pl
     assert [(t["om"], t["success"]) for t in plus75["transitions"]] == [(3, True)], plus75["failure"]
     assert plus75["success"], plus75["failure"]
     assert plus75["min_attached_feet"] >= 1 and plus75["interlock_refusals"] == 0
+
+
+def test_the_hind_swing_off_a_78_degree_seat_does_not_pry_the_front_foot_open() -> None:
+    # sisn1.toml DEV 7k: M2 alone swung the released hind foot's heel into the old pipe, and the pipe pried
+    # the front sole 4.1 mm open at its lower end: this draw (seed 0, trial 4) crossed with 10 ticks without
+    # a foot attached in s14. The swing now raises the apex with M4 as M2 folds.
+    trial = one_trial(bend_variant("exp1-plus45", 78.0), trial=4)
+    _crossed_cleanly(trial, om=3)
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
 
 
 def test_a_95_degree_wall_leaning_over_the_robot_is_crossed_by_sisn0s_leaning_wall_branch() -> None:

@@ -477,7 +477,7 @@ def _aun(
     au0 = f.table(f.data["au0"], "au0")
     f.no_extra(au0, ("units", "mode"), "au0")
     au1 = f.table(f.get(f.data, "au1", ""), "au1")
-    f.no_extra(au1, ("mode", "exteroceptive", "W_C"), "au1")
+    f.no_extra(au1, ("mode", "exteroceptive", "reflex_modes", "W_C"), "au1")
     for tbl_name, key in (("au1", "W_C"), ("au3", "W_E"), ("au4", "W_F")):
         if f.table(f.get(f.data, tbl_name, ""), tbl_name).get(key) != "identity":
             raise f.err(f"{tbl_name}.{key}", 'must be "identity" (Tab S5.x: one-to-one forwarding)')
@@ -520,6 +520,14 @@ def _aun(
         fb0[s1 + j] = FB_SLOTS.index(pair[0])
         fb1[s1 + j] = FB_SLOTS.index(pair[1])
         adaptive[j] = a
+    # Optional per-unit mode of the AU1 exteroceptive reflexes (default: exteroceptive_reflex).
+    for a, mname in f.table(au1.get("reflex_modes", {}), "au1.reflex_modes").items():
+        key = f"au1.reflex_modes.{a}"
+        if a not in ext:
+            raise f.err(key, f"not an exteroceptive reflex unit (au1.exteroceptive: {list(ext)})")
+        if mname not in modes:
+            raise f.err(key, f"unknown mode {mname!r} (expected one of {sorted(modes)})")
+        unit_modes[s1 + actions.index(a)] = modes[mname]
     for k, jn in enumerate(JOINTS):
         fb0[s2 + k] = fb1[s2 + k] = FB_SLOTS.index(f"mn.{jn}")
     fb0[s4 : s4 + 8] = fb1[s4 : s4 + 8] = FB_SLOTS.index("enable")

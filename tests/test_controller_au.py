@@ -46,6 +46,14 @@ def test_exteroceptive_reflex_is_silent_within_5mm(modes):
     assert one(modes["exteroceptive_reflex"], 50.0, 1.0, 54.0) == (0.0, 0.0)
 
 
+def test_the_hind_feet_reflex_fires_beyond_3mm_and_is_silent_within(modes):
+    m = modes["hind_exteroceptive_reflex"]
+    assert one(m, 54.0, 1.0, 50.0) == (1.0, 0.0)  # 4 mm: silent in the published unit (above)
+    assert one(m, 50.0, 1.0, 54.0) == (0.0, 1.0)
+    assert one(m, 52.5, 1.0, 50.0) == (0.0, 0.0)
+    assert one(m, 300.0, 0.0, 10.0) == (0.0, 0.0)
+
+
 def test_exteroceptive_reflex_is_silent_without_its_action(modes):
     assert one(modes["exteroceptive_reflex"], 300.0, 0.0, 10.0) == (0.0, 0.0)
 

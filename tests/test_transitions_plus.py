@@ -3,8 +3,9 @@
 exp1-plus45 runs with the shipped weights and settings: MoSe must tell the +45 bevel from a flange (OM 3,
 not OM 5) by itself, from the filtered frontal IRs, and SISN1 must carry the robot across. exp1-plus90:
 MoSe picks OM 2 and SISN0 climbs onto the wall (sisn0.toml DEV 7b); a 75-degree bevel is OM 3, told from
-a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g), and on a 78-degree
-one without prying the front foot open as the hind foot swings (DEV 7k); an 80-degree
+a wall by the bend-angle neuron, and SISN1's very steep branch crosses it (sisn1.toml DEV 7g), on a 78-degree
+one without prying the front foot open as the hind foot swings and on a 76-degree one with the hind foot
+seated flat enough to hold the robot alone (DEV 7k); an 80-degree
 bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-degree one on a draw where
 lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
 37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
@@ -176,6 +177,14 @@ def test_the_hind_swing_off_a_78_degree_seat_does_not_pry_the_front_foot_open() 
     # the front sole 4.1 mm open at its lower end: this draw (seed 0, trial 4) crossed with 10 ticks without
     # a foot attached in s14. The swing now raises the apex with M4 as M2 folds.
     trial = one_trial(bend_variant("exp1-plus45", 78.0), trial=4)
+    _crossed_cleanly(trial, om=3)
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+
+
+def test_the_hind_foot_seats_flat_enough_on_a_76_degree_pipe_to_hold_the_robot_alone() -> None:
+    # aun.toml hind_exteroceptive_reflex: with the published 5 mm band the hind foot seated toe up 1.4 deg,
+    # on its heel pads, and peeled when the front foot let go (s20) on this draw (seed 0, trial 7).
+    trial = one_trial(bend_variant("exp1-plus45", 76.0), trial=7)
     _crossed_cleanly(trial, om=3)
     assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
 

@@ -460,6 +460,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     ai_en = w_in @ z
     n_units = ap.units.n
     bias = ap.en_inhibit * (np.minimum(ai_en[n_units:] + params.aun_en_base, 1.0) - 1.0)
+    if sel < 4:  # the running SISN's reflex bands (sisnK.toml reflex_modes)
+        bias = bias + ap.reflex_bias[sel]
     gain = params.aun_gain_base.copy()
     gain[ap.au3_motor] = w_rs @ au_prev[0, :18]
     mn_prev = state.mn.tolist()

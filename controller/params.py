@@ -115,6 +115,9 @@ class AUNParams:
     adopt_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     w_in_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, 18)))
+    # Per SISN (sel, as w_in): added to the units' bias while it runs (sisnK.toml reflex_modes: an
+    # exteroceptive unit's band ae in that SISN); zeros for LoCo and where no SISN names one.
+    reflex_bias: FloatArray = field(default_factory=lambda: np.zeros((N_SISN_SEL, 0)))
 
 
 @dataclass(frozen=True)
@@ -362,7 +365,8 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         if neurons != SISN_NEURONS[k]:
             raise f.err("neurons", f"the paper's SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
         m = neurons // 2
-        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", "branch", *(f"s{2 * i}" for i in range(m))}
+        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", "reflex_modes", "branch"}
+        allowed |= {f"s{2 * i}" for i in range(m)}
         f.no_extra(t, allowed, "")
         if om in oms:
             raise f.err("om", f"OM {om} already enables another SISN")
@@ -477,7 +481,7 @@ def _aun(
     au0 = f.table(f.data["au0"], "au0")
     f.no_extra(au0, ("units", "mode"), "au0")
     au1 = f.table(f.get(f.data, "au1", ""), "au1")
-    f.no_extra(au1, ("mode", "exteroceptive", "reflex_modes", "W_C"), "au1")
+    f.no_extra(au1, ("mode", "exteroceptive", "W_C"), "au1")
     for tbl_name, key in (("au1", "W_C"), ("au3", "W_E"), ("au4", "W_F")):
         if f.table(f.get(f.data, tbl_name, ""), tbl_name).get(key) != "identity":
             raise f.err(f"{tbl_name}.{key}", 'must be "identity" (Tab S5.x: one-to-one forwarding)')
@@ -520,14 +524,6 @@ def _aun(
         fb0[s1 + j] = FB_SLOTS.index(pair[0])
         fb1[s1 + j] = FB_SLOTS.index(pair[1])
         adaptive[j] = a
-    # Optional per-unit mode of the AU1 exteroceptive reflexes (default: exteroceptive_reflex).
-    for a, mname in f.table(au1.get("reflex_modes", {}), "au1.reflex_modes").items():
-        key = f"au1.reflex_modes.{a}"
-        if a not in ext:
-            raise f.err(key, f"not an exteroceptive reflex unit (au1.exteroceptive: {list(ext)})")
-        if mname not in modes:
-            raise f.err(key, f"unknown mode {mname!r} (expected one of {sorted(modes)})")
-        unit_modes[s1 + actions.index(a)] = modes[mname]
     for k, jn in enumerate(JOINTS):
         fb0[s2 + k] = fb1[s2 + k] = FB_SLOTS.index(f"mn.{jn}")
     fb0[s4 : s4 + 8] = fb1[s4 : s4 + 8] = FB_SLOTS.index("enable")
@@ -561,6 +557,22 @@ def _aun(
     branch_cond: list[list[tuple[float, float, int, float, int]]] = [[], [], [], []]
     branch_where: list[list[str]] = [[], [], [], []]  # "branch" or "branch[i]", for messages
     adopt_branch: list[FloatArray] = []  # per branch variant, in variant order
+    # Per SISN: an exteroceptive unit may run another mode while that SISN runs (sisnK.toml reflex_modes), as
+    # an offset on the unit's bias; so the mode may differ from the unit's own only in beta (the band ae).
+    reflex_bias = np.zeros((N_SISN_SEL, n_units))
+    for kk, sf in enumerate(sisn_files):
+        for a, mname in sf.table(sf.data.get("reflex_modes", {}), "reflex_modes").items():
+            key = f"reflex_modes.{a}"
+            if a not in ext:
+                raise sf.err(
+                    key, f"not an exteroceptive reflex unit (aun.toml au1.exteroceptive: {list(ext)})"
+                )
+            if mname not in modes:
+                raise sf.err(key, f"unknown mode {mname!r} (aun.toml [modes]: {sorted(modes)})")
+            own, alt = unit_modes[s1 + actions.index(a)], modes[mname]
+            if any(getattr(own, k) != getattr(alt, k) for k in ("f", *MODE_KEYS) if k != "beta"):
+                raise sf.err(key, f"mode {mname!r} may differ from the unit's own mode only in beta")
+            reflex_bias[kk, s1 + actions.index(a)] = alt.beta - own.beta
     for kk, sf in enumerate(sisn_files):
         own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
         own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
@@ -711,6 +723,7 @@ def _aun(
         adopt_branch=np.array(adopt_branch).reshape(len(adopt_branch), len(sisn.adopt)),
         w_in_branch=w_in_branch,
         w_rs_branch=w_rs_branch,
+        reflex_bias=reflex_bias,
     )
 
 

@@ -139,26 +139,37 @@ def test_an_unknown_reflex_mode_for_a_joint_is_named(data):
 
 
 def test_an_unknown_reflex_mode_for_an_exteroceptive_unit_is_named(data):
-    edit(data / "aun.toml", '= "hind_exteroceptive_reflex" }', '= "hind_exteroceptive_reflexx" }')
+    edit(data / "sisn1.toml", '= "hind_exteroceptive_reflex" }', '= "hind_exteroceptive_reflexx" }')
     with pytest.raises(
-        WeightsError, match=r"aun\.toml: au1\.reflex_modes\.align_reverse_rear_foot: unknown mode"
+        WeightsError, match=r"sisn1\.toml: reflex_modes\.align_reverse_rear_foot: unknown mode"
     ):
         load_params(data_dir=data)
 
 
 def test_a_reflex_mode_for_a_unit_that_is_no_exteroceptive_reflex_is_named(data):
-    edit(data / "aun.toml", "{ align_reverse_rear_foot = ", "{ turn_around = ")
-    with pytest.raises(WeightsError, match=r"aun\.toml: au1\.reflex_modes\.turn_around: not an exterocep"):
+    edit(data / "sisn1.toml", "{ align_reverse_rear_foot = ", "{ turn_around = ")
+    with pytest.raises(WeightsError, match=r"sisn1\.toml: reflex_modes\.turn_around: not an exteroceptive"):
         load_params(data_dir=data)
 
 
-def test_the_hind_foot_reflex_uses_the_finer_band_and_the_front_foot_the_published_one():
+def test_a_sisns_reflex_mode_may_change_only_the_band(data):
+    edit(data / "sisn1.toml", '= "hind_exteroceptive_reflex" }', '= "forward" }')
+    with pytest.raises(
+        WeightsError, match=r"sisn1\.toml: reflex_modes\.align_reverse_rear_foot: .* only in beta"
+    ):
+        load_params(data_dir=data)
+
+
+def test_sisn1_runs_the_hind_foot_reflex_on_the_finer_band_and_everything_else_the_published_one():
     p = load_params()
-    j_front = p.aun.action_names.index("align_front_foot")
-    j_hind = p.aun.action_names.index("align_reverse_rear_foot")
     s1 = p.aun.layer_start[1]
-    assert p.aun.units.beta[0, s1 + j_front] == -405.0  # en 400 + ae 5 mm (Tab S4)
-    assert p.aun.units.beta[0, s1 + j_hind] == -403.0  # en 400 + ae 3 mm (aun.toml DEV 7k)
+    j_front = s1 + p.aun.action_names.index("align_front_foot")
+    j_hind = s1 + p.aun.action_names.index("align_reverse_rear_foot")
+    beta = p.aun.units.beta[0]
+    assert beta[j_front] == beta[j_hind] == -405.0  # en 400 + ae 5 mm (Tab S4)
+    band = beta[j_hind] + p.aun.reflex_bias[:, j_hind]  # per sel: SISN0..3, LoCo
+    assert band.tolist() == [-405.0, -403.0, -405.0, -405.0, -405.0]  # ae 3 mm in SISN1 (DEV 7k)
+    assert not p.aun.reflex_bias[:, j_front].any()
 
 
 def test_the_yaw_joints_use_the_fine_reflex_and_the_pitch_joints_the_published_one():

@@ -138,25 +138,26 @@ def test_an_unknown_reflex_mode_for_a_joint_is_named(data):
         load_params(data_dir=data)
 
 
-def test_an_unknown_reflex_mode_for_an_exteroceptive_unit_is_named(data):
-    edit(data / "sisn1.toml", '= "hind_exteroceptive_reflex" }', '= "hind_exteroceptive_reflexx" }')
-    with pytest.raises(
-        WeightsError, match=r"sisn1\.toml: reflex_modes\.align_reverse_rear_foot: unknown mode"
-    ):
-        load_params(data_dir=data)
-
-
-def test_a_reflex_mode_for_a_unit_that_is_no_exteroceptive_reflex_is_named(data):
-    edit(data / "sisn1.toml", "{ align_reverse_rear_foot = ", "{ turn_around = ")
-    with pytest.raises(WeightsError, match=r"sisn1\.toml: reflex_modes\.turn_around: not an exteroceptive"):
-        load_params(data_dir=data)
-
-
-def test_a_sisns_reflex_mode_may_change_only_the_band(data):
-    edit(data / "sisn1.toml", '= "hind_exteroceptive_reflex" }', '= "forward" }')
-    with pytest.raises(
-        WeightsError, match=r"sisn1\.toml: reflex_modes\.align_reverse_rear_foot: .* only in beta"
-    ):
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        (
+            '= "hind_exteroceptive_reflex" }',
+            '= "hind_exteroceptive_reflexx" }',
+            r"align_reverse_rear_foot: unknown mode",
+        ),
+        (
+            "{ align_reverse_rear_foot = ",
+            "{ turn_around = ",
+            r"turn_around: not an exteroceptive reflex unit",
+        ),
+        ('= "hind_exteroceptive_reflex" }', '= "forward" }', r"align_reverse_rear_foot: .* only in beta"),
+    ],
+    ids=["unknown-mode", "not-a-reflex-unit", "more-than-the-band"],
+)
+def test_a_wrong_reflex_mode_of_a_sisn_is_named(data, old, new, message):
+    edit(data / "sisn1.toml", old, new)
+    with pytest.raises(WeightsError, match=r"sisn1\.toml: reflex_modes\." + message):
         load_params(data_dir=data)
 
 

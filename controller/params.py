@@ -569,11 +569,11 @@ def _aun(
                 )
             if mname not in modes:
                 raise sf.err(key, f"unknown mode {mname!r} (aun.toml [modes]: {sorted(modes)})")
-            own, alt = unit_modes[s1 + actions.index(a)], modes[mname]
+            u = s1 + actions.index(a)
+            own, alt = unit_modes[u], modes[mname]
             if any(getattr(own, k) != getattr(alt, k) for k in ("f", *MODE_KEYS) if k != "beta"):
                 raise sf.err(key, f"mode {mname!r} may differ from the unit's own mode only in beta")
-            reflex_bias[kk, s1 + actions.index(a)] = alt.beta - own.beta
-    for kk, sf in enumerate(sisn_files):
+            reflex_bias[kk, u] = alt.beta - own.beta
         own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
         own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
         variants.append((kk, kk, sf, {**shared_wd, **own_wd}, {**shared_rs, **own_rs}, own_rs))

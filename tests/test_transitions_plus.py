@@ -189,6 +189,15 @@ def test_the_hind_foot_seats_flat_enough_on_a_76_degree_pipe_to_hold_the_robot_a
     assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
 
 
+def test_the_hind_press_on_a_39_degree_pipe_does_not_pry_the_seated_foot_off() -> None:
+    # sisn1.toml [W_E_rs] turn_around_2: the press turned M1 at the reflex's rate plus turn_around_2's shared
+    # 0.01 rad/tick, so a noise-fired tick pried the seated hind foot 2.3 mm off, and on this draw (seed 0,
+    # trial 4) no foot was attached for a tick as the front foot let go.
+    trial = one_trial(bend_variant("exp1-plus45", 39.0), trial=4)
+    _crossed_cleanly(trial, om=3)
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+
+
 def test_a_95_degree_wall_leaning_over_the_robot_is_crossed_by_sisn0s_leaning_wall_branch() -> None:
     # The wall's keyframes drove the front housing into a +95 wall in the reach (sisn0.s8), and the overhang
     # branch's fold stuck (0/20 each); the leaning wall's branch contracts the hind to 0.235 m (DEV 7h).

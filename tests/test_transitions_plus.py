@@ -38,6 +38,12 @@ def _crossed_cleanly(trial: dict[str, Any], *, om: int) -> None:
     assert trial["min_attached_feet"] >= 1 and trial["interlock_refusals"] == 0
 
 
+def _crossed_with_a_foot_always_attached(trial: dict[str, Any], *, om: int) -> None:
+    """`_crossed_cleanly`, and by the world's ground truth no tick had both feet off the pipe."""
+    _crossed_cleanly(trial, om=om)
+    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+
+
 @pytest.fixture(scope="module")
 def plus45() -> dict[str, Any]:
     return one_trial("exp1-plus45")
@@ -119,8 +125,7 @@ def test_sisn1_contracts_over_a_37_degree_bevel_with_a_foot_attached_at_every_ti
     # pipe in s2 with M2 at stall, and the front foot, gripped just after sliding back, peeled: 44 ticks
     # without a foot attached, then an M1 overload in s12. M2 now folds faster, so the hind foot lifts first.
     trial = one_trial(bend_variant("exp1-plus45", 37.0), seed=1, trial=1)
-    _crossed_cleanly(trial, om=3)
-    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    _crossed_with_a_foot_always_attached(trial, om=3)
 
 
 @pytest.fixture(scope="module")
@@ -177,16 +182,14 @@ def test_the_hind_swing_off_a_78_degree_seat_does_not_pry_the_front_foot_open() 
     # the front sole 4.1 mm open at its lower end: this draw (seed 0, trial 4) crossed with 10 ticks without
     # a foot attached in s14. The swing now raises the apex with M4 as M2 folds.
     trial = one_trial(bend_variant("exp1-plus45", 78.0), trial=4)
-    _crossed_cleanly(trial, om=3)
-    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    _crossed_with_a_foot_always_attached(trial, om=3)
 
 
 def test_the_hind_foot_seats_flat_enough_on_a_76_degree_pipe_to_hold_the_robot_alone() -> None:
     # aun.toml hind_exteroceptive_reflex: with the published 5 mm band the hind foot seated toe up 1.4 deg,
     # on its heel pads, and peeled when the front foot let go (s20) on this draw (seed 0, trial 7).
     trial = one_trial(bend_variant("exp1-plus45", 76.0), trial=7)
-    _crossed_cleanly(trial, om=3)
-    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    _crossed_with_a_foot_always_attached(trial, om=3)
 
 
 def test_the_hind_press_on_a_39_degree_pipe_does_not_pry_the_seated_foot_off() -> None:
@@ -194,8 +197,7 @@ def test_the_hind_press_on_a_39_degree_pipe_does_not_pry_the_seated_foot_off() -
     # 0.01 rad/tick, so a noise-fired tick pried the seated hind foot 2.3 mm off, and on this draw (seed 0,
     # trial 4) no foot was attached for a tick as the front foot let go.
     trial = one_trial(bend_variant("exp1-plus45", 39.0), trial=4)
-    _crossed_cleanly(trial, om=3)
-    assert trial["no_foot_ticks"] == 0, trial["first_no_foot"]
+    _crossed_with_a_foot_always_attached(trial, om=3)
 
 
 def test_a_95_degree_wall_leaning_over_the_robot_is_crossed_by_sisn0s_leaning_wall_branch() -> None:

@@ -723,8 +723,10 @@ class Daemon:
                     active.append((int(m.group(1)), name))
             out["sisn_active"] = [name for _, name in active]
             om = out["om"]
-            # OM k enables SISN k-2 (neural.md 3.5); its active state is the one worth showing.
-            current = [name for k, name in active if om is not None and k == om - 2]
+            # OM k enables SISN k-2 (neural.md 3.5), or SISN4 in OM 2's place (DEV 8): the running SISN's
+            # active state is the one worth showing.
+            run = round(trace["mose.sisn"]) if "mose.sisn" in trace.names else (om - 2 if om else -1)
+            current = [name for k, name in active if om is not None and om != 1 and k == run]
             out["sisn_state"] = current[0] if current else None
         ports: dict[str, Any] = {}
         for name, port in (("servos", self.hal.servos), ("sensors", self.hal.sensors)):

@@ -39,6 +39,8 @@ if TYPE_CHECKING:
 
 # Colours of the paper's Fig. 10(b) / Fig. 3: OM -> the SISN it activates.
 OM_COLOURS: dict[int, str] = {1: "#1b7837", 2: "#9acd32", 3: "#2ca02c", 4: "#e377c2", 5: "#7b3294"}
+# SISN k's colour: its OM's (SISN4, DEV 8, runs OM 2 at +135: the +135 condition's yellow).
+SISN_COLOURS: tuple[str, ...] = (*(OM_COLOURS[k + 2] for k in range(4)), "#e6c300")
 OM_LABELS: dict[int, str] = {1: "crawl (LoCo)", 2: "SISN0", 3: "SISN1", 4: "SISN2", 5: "SISN3"}
 # Fig. 4(a) colours per condition.
 CONDITION_COLOURS: dict[str, str] = {
@@ -185,9 +187,14 @@ def plot_run(
     meta = load_meta(recording)
     pts = world_points(names)
     has_side = bool(pts)
-    sisn = [sisn_columns(names, k) for k in range(4)]
+    # SISN0..3 (the paper's), and SISN4 (DEV 8, +135) where the recording has its columns
+    sisn = [sisn_columns(names, k) for k in range(5)]
+    if not sisn[4]:
+        sisn = sisn[:4]
+    n_s = len(sisn)
+    run = _col(a, "mose.sisn")
 
-    heights = [0.3, 1.2] + [1.0] * 4 + [0.7] * 6 + [0.8]
+    heights = [0.3, 1.2] + [1.0] * n_s + [0.7] * 6 + [0.8]
     n_rows = len(heights)
     from matplotlib.ticker import MaxNLocator
 
@@ -232,16 +239,20 @@ def plot_run(
 
     # SISN0..3: state neurons in the SISN's colour while its OM is on, light grey while it idles (an idle
     # SISN rests in its last state neuron, which would otherwise draw a black bar along the whole run)
-    for k in range(4):
+    for k in range(n_s):
         ax = axes[2 + k]
         cols = sisn[k]
+        colour = SISN_COLOURS[k]
         if cols:
             img = np.stack([np.nan_to_num(np.asarray(a[c], dtype=np.float64)) for c in cols])
-            active = (
-                np.round(np.nan_to_num(om, nan=1.0)) == k + 2 if om is not None else np.ones(len(x), bool)
-            )
+            if run is not None:
+                active = np.round(np.nan_to_num(run, nan=-1.0)) == k
+            else:
+                active = (
+                    np.round(np.nan_to_num(om, nan=1.0)) == k + 2 if om is not None else np.ones(len(x), bool)
+                )
             ax.imshow(
-                _sisn_rgba(img, active, OM_COLOURS[k + 2]),
+                _sisn_rgba(img, active, colour),
                 aspect="auto",
                 interpolation="nearest",
                 origin="lower",
@@ -253,11 +264,11 @@ def plot_run(
         else:
             _missing(ax, f"no sisn{k}.* columns")
             ax.set_yticks([])
-        ax.set_ylabel(f"SISN{k}", color=OM_COLOURS[k + 2], rotation=0, labelpad=18)
+        ax.set_ylabel(f"SISN{k}", color=colour, rotation=0, labelpad=18)
 
     # M0..M5
     for i, j in enumerate(JOINT_NAMES):
-        ax = axes[6 + i]
+        ax = axes[2 + n_s + i]
         mn = _col(a, f"mn.{j}")
         goal = _col(a, f"goal.{j}_rad")
         present = _col(a, f"present.{j}_rad")
@@ -272,7 +283,7 @@ def plot_run(
         ax.yaxis.set_major_locator(MaxNLocator(3))
 
     # Gait diagram
-    ax = axes[12]
+    ax = axes[2 + n_s + 6]
     for row, foot in enumerate(("front", "hind")):
         on = _col(a, f"magnet.{foot}")
         if on is None:

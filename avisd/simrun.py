@@ -244,9 +244,10 @@ class TrialWatch:
         self.state = None
         if rec.trace is not None and "mose.om" in rec.trace.names:
             om = round(rec.trace["mose.om"])
-            k = om - 2
+            names = rec.trace.names
+            k = round(rec.trace["mose.sisn"]) if "mose.sisn" in names else om - 2  # the running SISN (DEV 8)
             key = f"sisn{k}.state"
-            if 0 <= k < 4 and key in rec.trace.names:
+            if om != 1 and k >= 0 and key in names:
                 self.state = f"sisn{k}.s{round(rec.trace[key])}"
         if not any(attached):
             self.no_foot_ticks += 1

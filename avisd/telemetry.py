@@ -223,7 +223,8 @@ SIM_POSE_BODIES: tuple[str, ...] = ("hind_foot", "link1", "apex", "front_ankle",
 def sim_pose_extra(world: Any) -> ExtraFn:
     """An `extra` hook for `avisd sim --record`: the robot's pose in the pipeline's x-z plane from a SimWorld.
 
-    Columns: world.<body>.x_m / world.<body>.z_m for SIM_POSE_BODIES, world.distance_mm, and where the world
+    Columns: world.<body>.x_m / .y_m / .z_m for SIM_POSE_BODIES (y: across the pipeline's plane, off the crown
+    line), world.distance_mm, and where the world
     offers them world.{front,hind}_attached (1 = magnet on and steel within the attach gap: what
     `min_attached_feet` counts) and world.{front,hind}_gap_mm (the air gap under each sole, inf = none). Uses
     `world.pose_points_m()` ({name: (x, y, z)}) if the world offers it, else the body origins of its MuJoCo
@@ -245,11 +246,13 @@ def sim_pose_extra(world: Any) -> ExtraFn:
             points = pose_fn()
             for name, p in points.items():
                 out[f"world.{name}.x_m"] = float(p[0])
+                out[f"world.{name}.y_m"] = float(p[1])
                 out[f"world.{name}.z_m"] = float(p[2])
         else:
             xpos = world.data.xpos
             for name, i in ids:
                 out[f"world.{name}.x_m"] = float(xpos[i, 0])
+                out[f"world.{name}.y_m"] = float(xpos[i, 1])
                 out[f"world.{name}.z_m"] = float(xpos[i, 2])
         if callable(distance_fn):
             out["world.distance_mm"] = float(distance_fn())

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from controller.api import Command, Obs, Trace
 from controller.au import au_update
 from controller.loco import cpg_step, deadband, fk, ik_pose, magnets, swing_lift, vrn
-from controller.params import LoCoParams, Params
+from controller.params import N_SISN, LoCoParams, Params
 from controller.settings import ControllerSettings
 from controller.terrain import Terrain, fit, landing_arc, relative_pose
 
@@ -77,6 +77,9 @@ class State:
     mn: FloatArray  # (6,) motor neurons M0..M5 (rad), the last command
     em: tuple[bool, bool]  # last magnet command (front, hind)
     branch: int = 0  # the running SISN's sensed branch, 1-based (0: its own keyframes), latched at its start
+    run: int = (
+        -1
+    )  # the running SISN (0..4; -1: none), chosen when MoSe enables its OM (DEV 8: SISN4 for SISN0)
     twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
     terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
     prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with
@@ -258,7 +261,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         elif held and ((cand == 4 and s.mose_arm_om4) or (cand == 2 and s.mose_arm_om2)):
             armed, cand, count = cand, 0, 0
     else:
-        r0, r1 = sp.release_idx[sp.om.index(om)]
+        r0, r1 = sp.release_idx[state.run]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
             om, refractory = 1, s.mose_refractory_ticks
     entering = state.om == 1 and om != 1
@@ -266,7 +269,13 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # filtered IR1 - IR0 and the bend-angle neuron on the tick MoSe enables it (the first branch whose
     # conditions hold), and held until MoSe releases the SISN.
     if entering:
-        conds = params.aun.branches[om - 2]
+        # DEV 8: the OM's own SISN, unless one that replaces it reads its bend (sisn4.toml: +135 and steeper).
+        run = sp.om.index(om)
+        for k, (rk, bmin) in enumerate(zip(sp.replaces, sp.replace_bend_min_deg, strict=True)):
+            if rk == run and bend >= bmin:
+                run = k
+                break
+        conds = params.aun.branches[run]
         branch = 0
         for i, (mx, bmin, _, at, _, wait_min) in enumerate(conds):
             sensed = l1 - l0 <= mx and bend >= bmin and state.front_wait >= wait_min
@@ -275,6 +284,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 break
     else:
         branch = state.branch if om != 1 else 0
+        run = state.run if om != 1 else -1
     leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
     start_rad = state.mn if leaving else state.start_rad
     # Back to LoCo, M3 keeps the twist the transition's last pose left between the two seated feet (its last
@@ -405,12 +415,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         (
             state.sisn_o,
             ipn,
-            [
-                es if om == sp.om[0] else 0.0,
-                es if om == sp.om[1] else 0.0,
-                es if om == sp.om[2] else 0.0,
-                es if om == sp.om[3] else 0.0,
-            ],
+            [es if k == run else 0.0 for k in range(N_SISN)],
         )
     )
     au_prev = state.au
@@ -428,14 +433,14 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
     # lands).
     if om != 1:
-        for i, (_, _, _, at, bend_max, _) in enumerate(params.aun.branches[om - 2]):
+        for i, (_, _, _, at, bend_max, _) in enumerate(params.aun.branches[run]):
             if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5:
                 m1, m2, m4 = (float(obs.joint_rad[k]) for k in (1, 2, 4))
                 pitch = fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[2]
                 if math.degrees(pitch) <= bend_max:
                     branch = i + 1
     # ---------------------------------------------------------------- AUN
-    sel = om - 2 if om >= 2 else 4
+    sel = run if om >= 2 else N_SISN
     # The running SISN's sensed branch (its W_D / W_E^rs variant and adopt flags), if any.
     variant = ap.branches[sel][branch - 1][2] if branch else -1
     adopt = ap.adopt_branch[variant] if branch else sp.adopt
@@ -460,7 +465,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     ai_en = w_in @ z
     n_units = ap.units.n
     bias = ap.en_inhibit * (np.minimum(ai_en[n_units:] + params.aun_en_base, 1.0) - 1.0)
-    if sel < 4:  # the running SISN's reflex bands (sisnK.toml reflex_modes)
+    if sel < N_SISN:  # the running SISN's reflex bands (sisnK.toml reflex_modes)
         bias = bias + ap.reflex_bias[sel]
     gain = params.aun_gain_base.copy()
     gain[ap.au3_motor] = w_rs @ au_prev[0, :18]
@@ -493,7 +498,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     em = (f_req or not hind_holds, h_req or not front_holds)
 
     # ---------------------------------------------------------------- Trace
-    stidx = [-1.0, -1.0, -1.0, -1.0]
+    stidx = [-1.0] * N_SISN
     for i in np.flatnonzero(s_new).tolist():
         stidx[sp.owner[i]] = params.sisn_local_n[i]
     values = np.concatenate(
@@ -506,6 +511,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 bend_low,
                 float(om),
                 float(branch),
+                float(run),
                 float(landing_wait),
                 speed,
                 roll,
@@ -558,6 +564,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         au=au_new,
         mn=q,
         em=em,
+        run=run,
         branch=branch,
         twist=twist,
         terrain=terrain,

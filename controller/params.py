@@ -1,7 +1,7 @@
 """Load and validate the IAMNC weights (controller/data/*.toml) into immutable, precomputed arrays.
 
 Files: joints.toml, ipn.toml, aun.toml (AU modes, units, wiring, the SHARED W_D / W_E^rs defaults),
-sisn.toml (the SISN constants) and sisn0.toml .. sisn3.toml, one self-contained file per SISN (om, doc,
+sisn.toml (the SISN constants) and sisn0.toml .. sisn4.toml, one self-contained file per SISN (om, doc,
 neurons, its states, and [W_D] / [W_E_rs] overrides of the shared defaults for that SISN only).
 
 Rules:
@@ -31,7 +31,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 JOINTS: tuple[str, ...] = ("M0", "M1", "M2", "M3", "M4", "M5")
-MOTOR_JOINTS: tuple[str, ...] = ("M0", "M1", "M2", "M4", "M5")  # TraCo never targets M3
+MOTOR_JOINTS: tuple[str, ...] = JOINTS  # since DEV 8 (SISN4) TraCo may target M3 as well
 EM_UNITS: tuple[str, ...] = ("em_front", "em_hind")
 AU2_UNITS: tuple[str, ...] = JOINTS + EM_UNITS
 IPN_INPUTS: tuple[str, ...] = (
@@ -48,11 +48,13 @@ IPN_INPUTS: tuple[str, ...] = (
     "dir4",
 )
 N_IPN = 6
-SISN_NEURONS: tuple[int, ...] = (30, 28, 32, 24)  # paper III-C2
+SISN_NEURONS: tuple[int, ...] = (30, 28, 32, 24, 50)  # paper III-C2; SISN4 is DEV 8 (sisn4.toml), not in it
+N_PAPER_SISN = 4  # SISN0..3 are the paper's
 AU_LAYER_SIZES: tuple[int, ...] = (18, 18, 8, 8, 8)  # paper III-C3
 # Feedback slots the AU inputs fb0/fb1 index (built per tick in core.py in this order).
 FB_SLOTS: tuple[str, ...] = ("zero", "ir3", "ir4", "ir5", "ir6", *(f"mn.{j}" for j in JOINTS), "enable")
-N_SISN_SEL = 5  # W_D / W_E^rs variants: one per SISN, plus index 4 when no SISN runs
+N_SISN = len(SISN_NEURONS)  # sisn0.toml .. sisn4.toml
+N_SISN_SEL = N_SISN + 1  # W_D / W_E^rs variants: one per SISN, plus index N_SISN when no SISN runs
 
 
 class WeightsError(ValueError):
@@ -65,7 +67,11 @@ class SISNParams:
     offsets: tuple[int, ...]  # first state of SISN k in the flat state vector
     counts: tuple[int, ...]  # states per SISN
     om: tuple[int, ...]  # OM that enables SISN k
-    trig_idx: IntArray  # index into src = [outputs (57), ipn (6), enable (4)]
+    # DEV 8: SISN k may replace another SISN of its OM (replaces[k] >= 0, -1 for none) when the bend-angle
+    # neuron reads at least replace_bend_min_deg[k] as MoSe enables that OM (sisn4.toml: SISN0's +135).
+    replaces: tuple[int, ...]
+    replace_bend_min_deg: tuple[float, ...]
+    trig_idx: IntArray  # index into src = [outputs, ipn (6), enable (one per SISN)]
     lam: FloatArray
     wait: FloatArray  # 1.0 where the motion-wait inhibition applies
     adopt: FloatArray  # 1.0 where the state, on turning on, sets AU3's motor memory to the measured pose
@@ -109,7 +115,7 @@ class AUNParams:
     # flat index of a state neuron; -1 for the others) is not chosen then but on the tick that state turns on,
     # when the pitch between the soles the measured joints give (loco.fk, deg: the bend two seated feet span)
     # is at most seated_bend_max_deg.
-    branches: tuple[tuple[tuple[float, float, int, int, float, int], ...], ...] = ((), (), (), ())
+    branches: tuple[tuple[tuple[float, float, int, int, float, int], ...], ...] = ((),) * N_SISN
     # Per branch variant: the SISN's adopt flags (SISNParams.adopt) plus the states the branch's adopt_pose
     # list names, so a branch may drop a press's preload where its own keyframes need it.
     adopt_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
@@ -289,12 +295,10 @@ def _wd_table(
         j = actions.index(a)
         for unit, v in f.table(entries, f"{path}.{a}").items():
             key = f"{path}.{a}.{unit}"
-            if unit not in AU2_UNITS or unit == "M3":
-                raise f.err(
-                    key, f"unknown target unit (expected one of {[u for u in AU2_UNITS if u != 'M3']})"
-                )
+            if unit not in AU2_UNITS:
+                raise f.err(key, f"unknown target unit (expected one of {list(AU2_UNITS)})")
             if isinstance(v, list):
-                raise f.err(key, "per-SISN values live in sisn0.toml .. sisn3.toml [W_D], not in a list")
+                raise f.err(key, "per-SISN values live in sisn0.toml .. sisn4.toml [W_D], not in a list")
             if v == "off":
                 if not allow_off:
                     raise f.err(key, '"off" belongs in a sisnK.toml [W_D] override (no shared default)')
@@ -328,14 +332,14 @@ def _rs_table(
             if unit not in MOTOR_JOINTS:
                 raise f.err(key, f"unknown joint (expected one of {list(MOTOR_JOINTS)})")
             if isinstance(v, list):
-                raise f.err(key, "per-SISN values live in sisn0.toml .. sisn3.toml [W_E_rs], not in a list")
+                raise f.err(key, "per-SISN values live in sisn0.toml .. sisn4.toml [W_E_rs], not in a list")
             f.num(v, key, 0.0, 0.2)
             out[(a, unit)] = (v, f, key)
     return out
 
 
 def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
-    """`f` = sisn.toml (constants), `files` = sisn0.toml .. sisn3.toml (one SISN each)."""
+    """`f` = sisn.toml (constants), `files` = sisn0.toml .. sisn4.toml (one SISN each)."""
     f.no_extra(f.data, ("constants",), "")
     c = f.table(f.get(f.data, "constants", ""), "constants")
     ckeys = (
@@ -354,7 +358,10 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         raise f.err("constants.alpha", f"must be within (0, 1], got {cv['alpha']}")
     n_states = sum(n // 2 for n in SISN_NEURONS)
     trig, lam, wait, alpha, prev, nxt, owner, adopt = [], [], [], [], [], [], [], []
-    offsets, counts, oms, idle, release, snames, acts = [], [], [], [], [], [], []
+    offsets, counts, idle, release, snames, acts = [], [], [], [], [], []
+    oms: list[int] = []
+    replaces: list[int] = []
+    rep_bend: list[float] = []
     base = 0
     for k, sf in enumerate(files):
         f = sf  # every message below names this SISN's own file
@@ -363,13 +370,27 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         om = int(f.num(f.get(t, "om", ""), "om", 2, 5))
         neurons = int(f.num(f.get(t, "neurons", ""), "neurons"))
         if neurons != SISN_NEURONS[k]:
-            raise f.err("neurons", f"the paper's SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
+            whose = "the paper's" if k < N_PAPER_SISN else "DEV 8's"
+            raise f.err("neurons", f"{whose} SISN{k} has {SISN_NEURONS[k]} neurons, got {neurons}")
         m = neurons // 2
-        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", "reflex_modes", "branch"}
-        allowed |= {f"s{2 * i}" for i in range(m)}
+        allowed = {"om", "doc", "neurons", "W_D", "W_E_rs", "reflex_modes", "branch", "replaces"}
+        allowed |= {"replace_bend_min_deg"} | {f"s{2 * i}" for i in range(m)}
         f.no_extra(t, allowed, "")
-        if om in oms:
-            raise f.err("om", f"OM {om} already enables another SISN")
+        rk = -1
+        if "replaces" in t or "replace_bend_min_deg" in t:
+            if "replaces" not in t or "replace_bend_min_deg" not in t:
+                raise f.err("replaces", "needs both replaces (a SISN index) and replace_bend_min_deg")
+            rk = int(f.num(t["replaces"], "replaces", 0, k - 1)) if k > 0 else -1
+            if rk < 0 or t["replaces"] != rk:
+                raise f.err("replaces", f"must be the index of an earlier SISN, got {t['replaces']!r}")
+            if oms[rk] != om:
+                raise f.err("replaces", f"SISN{rk} runs OM {oms[rk]}, this file's om is {om}")
+            rep_bend.append(f.num(t["replace_bend_min_deg"], "replace_bend_min_deg", 0.0, 180.0))
+        else:
+            if om in oms:
+                raise f.err("om", f"OM {om} already enables another SISN (or name it in replaces)")
+            rep_bend.append(0.0)
+        replaces.append(rk)
         offsets.append(base)
         counts.append(m)
         oms.append(om)
@@ -430,6 +451,8 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         offsets=tuple(offsets),
         counts=tuple(counts),
         om=tuple(oms),
+        replaces=tuple(replaces),
+        replace_bend_min_deg=tuple(rep_bend),
         trig_idx=np.array(trig, dtype=np.intp),
         lam=np.array(lam),
         wait=np.array(wait),
@@ -554,8 +577,8 @@ def _aun(
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks)
-    branch_cond: list[list[tuple[float, float, int, float, int]]] = [[], [], [], []]
-    branch_where: list[list[str]] = [[], [], [], []]  # "branch" or "branch[i]", for messages
+    branch_cond: list[list[tuple[float, float, int, float, int]]] = [[] for _ in range(N_SISN)]
+    branch_where: list[list[str]] = [[] for _ in range(N_SISN)]  # "branch" or "branch[i]", for messages
     adopt_branch: list[FloatArray] = []  # per branch variant, in variant order
     # Per SISN: an exteroceptive unit may run another mode while that SISN runs (sisnK.toml reflex_modes), as
     # an offset on the unit's bias; so the mode may differ from the unit's own only in beta (the band ae).
@@ -634,7 +657,7 @@ def _aun(
     w_rs = np.zeros((n_sel, 6, 18))
     drives: list[dict[int, list[str]]] = [{} for _ in range(n_sel)]  # per variant: action -> joints it drives
     extra = N_SISN_SEL
-    branch_sel: list[list[int]] = [[], [], [], []]  # per SISN: the sel of each branch variant, in order
+    branch_sel: list[list[int]] = [[] for _ in range(N_SISN)]  # per SISN: each branch variant's sel, in order
     for sel_k, owner_k, sf, wd, rs, own_rs in variants:
         sel = sel_k
         if sel < 0:
@@ -694,8 +717,8 @@ def _aun(
                             f'(W_D adds their targets); set one of them "off" in {fname} {where}'
                         )
                     seen[unit] = actions[ai]
-    w_in[4] = w_in[0]
-    w_rs[4] = w_rs[0]
+    w_in[N_SISN] = w_in[0]
+    w_rs[N_SISN] = w_rs[0]
     # The branch variants live in their own arrays (w_in / w_rs keep one entry per SISN plus LoCo's).
     w_in, w_in_branch = w_in[:N_SISN_SEL], w_in[N_SISN_SEL:]
     w_rs, w_rs_branch = w_rs[:N_SISN_SEL], w_rs[N_SISN_SEL:]
@@ -718,7 +741,7 @@ def _aun(
                 (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait)
                 for (mx, bmin, at_idx, smax, wait), sel in zip(branch_cond[k], branch_sel[k], strict=True)
             )
-            for k in range(4)
+            for k in range(N_SISN)
         ),
         adopt_branch=np.array(adopt_branch).reshape(len(adopt_branch), len(sisn.adopt)),
         w_in_branch=w_in_branch,
@@ -735,6 +758,7 @@ def _state_index(sisn: SISNParams, k: int, name: str) -> int | None:
 def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.bend_deg", "mose.bend_low_deg", "mose.om"]
     names += ["mose.branch"]  # the running SISN's [[branch]], 1-based (0: its own keyframes)
+    names += ["mose.sisn"]  # the running SISN (0..4; -1: none, LoCo)
     names += ["mose.front_wait"]  # ticks the front foot's present landing waited for IND0 steel (State)
     names += ["loco.spn.speed", "loco.spn.roll", "loco.cpg.o1", "loco.cpg.o2", "loco.vrn.out", "loco.an.out"]
     names += ["loco.touchdown", "loco.terrain.theta_rad", "loco.terrain.a_hind_m", "loco.terrain.dx_m"]
@@ -747,7 +771,7 @@ def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
         del off
     names += [s for s, _ in flat_names]  # state neurons (even), flat order
     names += [o for _, o in flat_names]  # output neurons (odd), flat order
-    names += [f"sisn{k}.state" for k in range(4)]
+    names += [f"sisn{k}.state" for k in range(N_SISN)]
     units = []
     for layer, n in enumerate(AU_LAYER_SIZES):
         units += [f"au{layer}.u{j}" for j in range(n)]
@@ -764,7 +788,7 @@ def load_params(settings: ControllerSettings | None = None, *, data_dir: Path | 
     ipn_w, ipn_nu, ipn_scale, ipn_docs = _ipn(_read("ipn.toml", data_dir))
     aun_f = _read("aun.toml", data_dir)
     actions = _aun_actions(aun_f)
-    sisn_files = [_read(f"sisn{k}.toml", data_dir) for k in range(4)]
+    sisn_files = [_read(f"sisn{k}.toml", data_dir) for k in range(N_SISN)]
     sisn = _sisn(_read("sisn.toml", data_dir), sisn_files, actions)
     aun = _aun(aun_f, actions, sisn, jmin, jmax, sisn_files)
     w11, w12 = cpg_weights(s.cpg_alpha, s.cpg_period_ticks)

@@ -100,14 +100,34 @@ def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
 
 @pytest.mark.parametrize(
     ("theta_deg", "branch"),
-    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 2), (95.0, 2), (100.0, 2), (102.0, 1), (110.0, 1), (135.0, 1)],
+    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 2), (95.0, 2), (100.0, 2), (102.0, 1), (110.0, 1), (118.0, 1)],
 )
 def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_bend(
     theta_deg: float, branch: int
 ) -> None:
     # sisn0.toml DEV 7h: the overhang branch from 101 deg, the leaning wall's from 92.5, else the wall's own.
     st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
-    assert (st_.om, st_.branch) == (2, branch)
+    assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
+
+
+@pytest.mark.parametrize("theta_deg", [122.0, 135.0])
+def test_from_120_degrees_sisn4_runs_om_2_in_sisn0s_place(theta_deg: float) -> None:
+    # sisn4.toml DEV 8: replaces = 0 with replace_bend_min_deg = 120 (the rolled crossing of +135).
+    st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
+    assert (st_.om, st_.run, st_.branch) == (2, 4, 0)
+    active = st_.active_states(P)
+    assert any(n.startswith("sisn4.s0:") for n in active), active
+    assert not any(n.startswith("sisn0.s0:") for n in active), active
+
+
+def test_the_running_sisn_is_traced_and_cleared_when_its_om_ends() -> None:
+    st_ = _start(135.0, 50.0, ir2_mm=32.0)
+    _, _, trace = c.step(P, st_, _double_support(P, 50.0, 60.0, 32.0))
+    assert trace["mose.sisn"] == 4.0
+    idle = c.initial_state(P, np.array(P.joint_home))
+    assert idle.run == -1
+    _, _, trace = c.step(P, idle, _double_support(P, 400.0, 400.0, 32.0))
+    assert trace["mose.sisn"] == -1.0
 
 
 def _data_copy(tmp_path: Path, sisn1_text: str) -> Path:

@@ -15,7 +15,7 @@ from controller.settings import ControllerSettings
 @pytest.fixture
 def data(tmp_path: Path) -> Path:
     src = resources.files("controller").joinpath("data")
-    for name in ("joints.toml", "ipn.toml", "sisn.toml", "aun.toml", *(f"sisn{k}.toml" for k in range(4))):
+    for name in ("joints.toml", "ipn.toml", "sisn.toml", "aun.toml", *(f"sisn{k}.toml" for k in range(5))):
         shutil.copy(str(src.joinpath(name)), tmp_path / name)
     return tmp_path
 
@@ -28,7 +28,8 @@ def edit(path: Path, old: str, new: str) -> None:
 
 def test_shipped_weights_load_with_the_papers_sizes():
     p = load_params()
-    assert p.sisn.counts == (15, 14, 16, 12)
+    assert p.sisn.counts == (15, 14, 16, 12, 25)  # the paper's SISN0..3, and SISN4 (DEV 8)
+    assert p.sisn.om == (2, 3, 4, 5, 2) and p.sisn.replaces == (-1, -1, -1, -1, 0)
     assert p.aun.units.n == 60
     assert p.ipn_w.shape == (6, 11)
 
@@ -113,7 +114,7 @@ def test_a_per_sisn_override_replaces_the_shared_target_in_that_sisn_only(data):
     shipped = load_params()
     p = load_params(data_dir=data)
     changed = (p.aun_w_in != shipped.aun_w_in).any(axis=(1, 2))
-    assert changed.tolist() == [False, False, False, True, False]
+    assert changed.tolist() == [False, False, False, True, False, False]
 
 
 def test_a_per_sisn_rate_without_a_target_is_named(data):
@@ -168,9 +169,10 @@ def test_sisn1_runs_the_hind_foot_reflex_on_the_finer_band_and_everything_else_t
     j_hind = s1 + p.aun.action_names.index("align_reverse_rear_foot")
     beta = p.aun.units.beta[0]
     assert beta[j_front] == beta[j_hind] == -405.0  # en 400 + ae 5 mm (Tab S4)
-    band = beta[j_hind] + p.aun.reflex_bias[:, j_hind]  # per sel: SISN0..3, LoCo
-    assert band.tolist() == [-405.0, -403.0, -405.0, -405.0, -405.0]  # ae 3 mm in SISN1 (DEV 7k)
-    assert not p.aun.reflex_bias[:, j_front].any()
+    band = beta[j_hind] + p.aun.reflex_bias[:, j_hind]  # per sel: SISN0..4, LoCo
+    assert band.tolist() == [-405.0, -403.0, -405.0, -405.0, -405.0, -405.0]  # ae 3 mm in SISN1 (DEV 7k)
+    front = beta[j_front] + p.aun.reflex_bias[:, j_front]
+    assert front.tolist() == [-405.0, -405.0, -405.0, -405.0, -403.0, -405.0]  # and the rolled seat's (DEV 8)
 
 
 def test_the_yaw_joints_use_the_fine_reflex_and_the_pitch_joints_the_published_one():
@@ -182,4 +184,47 @@ def test_the_yaw_joints_use_the_fine_reflex_and_the_pitch_joints_the_published_o
 def test_adopt_pose_must_be_a_boolean(data):
     edit(data / "sisn3.toml", 'does = "idle: wait for OM 5"', 'does = "idle: wait for OM 5"\nadopt_pose = 1')
     with pytest.raises(WeightsError, match=r"sisn3\.toml: s22\.adopt_pose: must be true or false"):
+        load_params(data_dir=data)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("replaces = 0 ", "replaces = 4 ", r"replaces: must be within \[0, 3\], got 4"),
+        ("replaces = 0 ", "replaces = 0.5 ", r"replaces: must be the index of an earlier SISN, got 0.5"),
+        ("replaces = 0 ", "replaces = 1 ", r"replaces: SISN1 runs OM 3, this file's om is 2"),
+        ("replace_bend_min_deg = 120.0", "", r"replaces: needs both replaces"),
+        ("replaces = 0 ", "", r"replaces: needs both replaces"),
+    ],
+    ids=["not-earlier", "not-an-index", "other-om", "no-bend", "no-replaces"],
+)
+def test_a_sisn_replacing_another_is_checked_naming_the_key(data, old, new, message):
+    edit(data / "sisn4.toml", old, new)
+    with pytest.raises(WeightsError, match=r"sisn4\.toml: " + message):
+        load_params(data_dir=data)
+
+
+def test_two_sisns_on_one_om_need_replaces(data):
+    edit(data / "sisn4.toml", "replaces = 0 ", "# replaces = 0 ")
+    edit(data / "sisn4.toml", "replace_bend_min_deg = 120.0", "# replace_bend_min_deg = 120.0")
+    with pytest.raises(WeightsError, match=r"sisn4\.toml: om: OM 2 already enables another SISN"):
+        load_params(data_dir=data)
+
+
+def test_tracos_m3_targets_load_with_its_limits_and_a_rate():
+    # DEV 8: SISN4 rolls the front link (M3 to pi, turn_around) and unrolls it (cross_obstacle).
+    p = load_params()
+    s1, s2 = p.aun.layer_start[1], p.aun.layer_start[2]
+    m3 = s2 + 3
+    for action, target in (("turn_around", 3.238), ("cross_obstacle", -0.082)):
+        j = s1 + p.aun.action_names.index(action)
+        col = p.sisn.n_states + j
+        assert p.aun.w_in[4, m3, col] == pytest.approx(target)
+        assert p.aun.w_rs[4, 3, j - s1] > 0.0
+        assert p.aun.w_in[0, m3, col] == 0.0  # SISN0 never rolls
+
+
+def test_an_m3_target_beyond_its_limit_is_named(data):
+    edit(data / "sisn4.toml", "M3 = 3.238,", "M3 = 3.5,")
+    with pytest.raises(WeightsError, match=r"sisn4\.toml: W_D\.turn_around\.M3"):
         load_params(data_dir=data)

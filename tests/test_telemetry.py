@@ -408,7 +408,7 @@ def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path: Path) -> None:
 
 class FakePoseWorld:
     def pose_points_m(self) -> dict[str, tuple[float, float, float]]:
-        return {"hind_foot": (0.1, 0.0, 0.08), "front_foot": (0.4, 0.0, 0.08)}
+        return {"hind_foot": (0.1, -0.002, 0.08), "front_foot": (0.4, 0.003, 0.08)}
 
     def distance_mm(self) -> float:
         return 12.5
@@ -436,8 +436,10 @@ def test_sim_pose_extra_uses_the_worlds_pose_points() -> None:
     extra = sim_pose_extra(FakePoseWorld())()
     assert extra == {
         "world.hind_foot.x_m": 0.1,
+        "world.hind_foot.y_m": -0.002,  # across the pipeline's plane: how far off the crown line
         "world.hind_foot.z_m": 0.08,
         "world.front_foot.x_m": 0.4,
+        "world.front_foot.y_m": 0.003,
         "world.front_foot.z_m": 0.08,
         "world.distance_mm": 12.5,
     }
@@ -459,5 +461,5 @@ def test_sim_pose_extra_records_which_feet_are_attached_and_their_gaps() -> None
 
 def test_sim_pose_extra_falls_back_to_the_model_body_origins() -> None:
     extra = sim_pose_extra(FakeModelWorld())()
-    assert list(extra) == [f"world.{b}.{c}" for b in SIM_POSE_BODIES for c in ("x_m", "z_m")]
+    assert list(extra) == [f"world.{b}.{c}" for b in SIM_POSE_BODIES for c in ("x_m", "y_m", "z_m")]
     assert extra["world.apex.x_m"] == pytest.approx(0.3) and extra["world.apex.z_m"] == pytest.approx(0.03)

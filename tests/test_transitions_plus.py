@@ -11,8 +11,8 @@ lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there
 37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
 leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is not
-crossed: its test is a strict xfail that names the gap (sisn0.toml DEV 7c: no seat within reach from where
-OM 2 starts).
+crossed: SISN4 runs it (sisn4.toml DEV 8) and the front foot peels under the overhang; its test is a strict
+xfail that names the gap, and tests/test_transitions_plus135.py crosses +135 from a descent.
 """
 
 from __future__ import annotations
@@ -240,20 +240,21 @@ def plus135() -> dict[str, Any]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="no front-foot seat on a 135 deg overhang within reach of where OM 2 starts (the only seat needs "
-    "the hind 0.82 m from the corner, OM 2 starts at 0.47 m): SISN0's branch faults in its lift (DEV 7c)",
+    reason="SISN4's rolled crossing (sisn4.toml DEV 8) seats the front foot on a 135 deg overhang, but hanging "
+    "under it the front magnet peels as the hind foot swings up to the pole (s12); it crosses from a 45 deg "
+    "descent onto a vertical pipe (tests/test_transitions_plus135.py)",
 )
 def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal(plus135: dict[str, Any]) -> None:
     assert plus135["success"], plus135["failure"]
 
 
-def test_the_135_degree_failure_is_diagnosed_as_the_lift_jamming_the_front_housing(
+def test_the_135_degree_overhang_failure_is_diagnosed_as_the_front_peeling_in_sisn4s_swing(
     plus135: dict[str, Any],
 ) -> None:
-    # What the xfail above fails with, as the runner explains it: the lift (s6) drives the front housing into
-    # the overhanging pipe and M2 stalls. When +135 is crossed this test goes with the xfail.
+    # What the xfail above fails with, as the runner explains it: SISN4 (not SISN0) runs OM 2 from the bend,
+    # seats the rolled front foot, and the front magnet peels while the hind foot swings up (s12). When
+    # +135 is crossed this test goes with the xfail.
     trial = plus135
     failure = str(trial["failure"])
-    jammed = "collided: front_housing against the pipe in state sisn0.s6; then fault"
-    assert failure.startswith(jammed), failure
-    assert trial["min_attached_feet"] >= 1  # it holds: a fault, not a fall
+    assert failure.startswith("peeled off in state sisn4.s12"), failure
+    assert [t["last_state"] for t in trial["transitions"]] == ["sisn4.s12"]

@@ -241,8 +241,8 @@ def plus135() -> dict[str, Any]:
 @pytest.mark.xfail(
     strict=True,
     reason="SISN4's rolled crossing (sisn4.toml DEV 8) seats the front foot on a 135 deg overhang, but "
-    "hanging under it the front magnet peels as the hind foot swings up to the pole (s12); it crosses from a 45 deg "
-    "descent onto a vertical pipe (tests/test_transitions_plus135.py)",
+    "hanging under it the front magnet peels as the hind foot swings up to the pole (s12); it crosses "
+    "from a 45 deg descent onto a vertical pipe (tests/test_transitions_plus135.py)",
 )
 def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal(plus135: dict[str, Any]) -> None:
     assert plus135["success"], plus135["failure"]

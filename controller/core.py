@@ -217,6 +217,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         l2 <= s.terrain_prime_ir2_max_mm and s.terrain_prime_min_deg <= bend_low <= s.terrain_prime_max_deg
     )
     om = state.om
+    # The SISN that runs (DEV 8); a State with an OM but no SISN recorded (built by hand) runs the OM's own.
+    run_prev = state.run if state.run >= 0 or om == 1 else sp.om.index(om)
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
     # How long the front foot's present landing waited for steel (magnet on, IND0 not yet metal): a sole
     # landed over a convex corner finds steel only once pressed (SISN2's late-start [[branch]]). Counted in
@@ -261,7 +263,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         elif held and ((cand == 4 and s.mose_arm_om4) or (cand == 2 and s.mose_arm_om2)):
             armed, cand, count = cand, 0, 0
     else:
-        r0, r1 = sp.release_idx[state.run]
+        r0, r1 = sp.release_idx[run_prev]
         if state.sisn_s[r0] > 0.5 or state.sisn_s[r1] > 0.5:
             om, refractory = 1, s.mose_refractory_ticks
     entering = state.om == 1 and om != 1
@@ -284,7 +286,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 break
     else:
         branch = state.branch if om != 1 else 0
-        run = state.run if om != 1 else -1
+        run = run_prev if om != 1 else -1
     leaving = state.om != 1 and om == 1  # back to LoCo: blend from the last TraCo pose, as at start-up
     start_rad = state.mn if leaving else state.start_rad
     # Back to LoCo, M3 keeps the twist the transition's last pose left between the two seated feet (its last

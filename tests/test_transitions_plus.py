@@ -159,7 +159,7 @@ def test_a_sisn_without_a_branch_table_loads_exactly_its_own_keyframes(tmp_path:
                 text = text[: text.index(table)] + "\n"
         (tmp_path / f.name).write_text(text)
     shipped, plain = c.load_params(), c.load_params(data_dir=tmp_path)
-    assert plain.aun.branches == ((), (), (), ())
+    assert plain.aun.branches == ((), (), (), (), ())
     assert np.array_equal(plain.aun_w_in, shipped.aun_w_in)
     assert np.array_equal(plain.aun_w_rs, shipped.aun_w_rs)
 

@@ -22,7 +22,7 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reas
 
 DESCENT_ONTO_VERTICAL = """
 name = "descent-onto-vertical"
-description = "exp2-pipeline's +135: a 45-degree descent onto a vertical pipe, climbed 0.8 m"
+description = "exp2-pipeline's +135: a 45-degree descent onto a vertical pipe, climbed 1.1 m"
 [pipe]
 outer_diameter_mm = 168.3
 [[segment]]
@@ -35,7 +35,7 @@ joint = "bevel"
 [start]
 at_mm = 500.0
 [goal]
-at_mm = 2300.0   # both feet 0.8 m up the vertical pipe: LoCo has climbed on
+at_mm = 2600.0   # both feet 1.1 m up the vertical pipe: LoCo has climbed on
 time_limit_s = 300.0
 [randomize]
 start_mm = 30.0

@@ -77,9 +77,8 @@ class State:
     mn: FloatArray  # (6,) motor neurons M0..M5 (rad), the last command
     em: tuple[bool, bool]  # last magnet command (front, hind)
     branch: int = 0  # the running SISN's sensed branch, 1-based (0: its own keyframes), latched at its start
-    run: int = (
-        -1
-    )  # the running SISN (0..4; -1: none), chosen when MoSe enables its OM (DEV 8: SISN4 for SISN0)
+    # The running SISN (0..4; -1: none), chosen when MoSe enables its OM (DEV 8: SISN4 may run for SISN0).
+    run: int = -1
     twist: float = 0.0  # M3 offset from home LoCo keeps: the seated twist a transition handed back (rad)
     terrain: Terrain = STRAIGHT  # LoCo's pipe model (one bend between the feet) and touch-down offsets
     prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with

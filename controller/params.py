@@ -31,7 +31,6 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 JOINTS: tuple[str, ...] = ("M0", "M1", "M2", "M3", "M4", "M5")
-MOTOR_JOINTS: tuple[str, ...] = JOINTS  # since DEV 8 (SISN4) TraCo may target M3 as well
 EM_UNITS: tuple[str, ...] = ("em_front", "em_hind")
 AU2_UNITS: tuple[str, ...] = JOINTS + EM_UNITS
 IPN_INPUTS: tuple[str, ...] = (
@@ -329,8 +328,8 @@ def _rs_table(
             raise f.err(f"{path}.{a}", "unknown action")
         for unit, v in f.table(entries, f"{path}.{a}").items():
             key = f"{path}.{a}.{unit}"
-            if unit not in MOTOR_JOINTS:
-                raise f.err(key, f"unknown joint (expected one of {list(MOTOR_JOINTS)})")
+            if unit not in JOINTS:  # every joint, M3 too since DEV 8 (SISN4)
+                raise f.err(key, f"unknown joint (expected one of {list(JOINTS)})")
             if isinstance(v, list):
                 raise f.err(key, "per-SISN values live in sisn0.toml .. sisn4.toml [W_E_rs], not in a list")
             f.num(v, key, 0.0, 0.2)

@@ -74,6 +74,14 @@ OPEN_ATTEMPTS = 3  # servo-bus open retried on a transient CommError (not a dead
 _SISN_STATE = re.compile(r"^sisn(\d+)\.([sn])(\d+)$")
 
 
+def running_sisn(trace: Trace, om: int | None) -> int:
+    """The SISN that runs by the trace: `mose.sisn` (DEV 8: SISN4 may run OM 2), or for a trace without it the
+    OM's own (OM k enables SISN k-2, neural.md 3.5); -1 in LoCo (OM 1) or without an OM."""
+    if om is None or om == 1:
+        return -1
+    return round(trace["mose.sisn"]) if "mose.sisn" in trace.names else om - 2
+
+
 class ControllerPort(Protocol):
     """What the daemon needs from a controller (the IAMNC, or a scripted one in tests)."""
 
@@ -723,10 +731,9 @@ class Daemon:
                     active.append((int(m.group(1)), name))
             out["sisn_active"] = [name for _, name in active]
             om = out["om"]
-            # OM k enables SISN k-2 (neural.md 3.5), or SISN4 in OM 2's place (DEV 8): the running SISN's
-            # active state is the one worth showing.
-            run = round(trace["mose.sisn"]) if "mose.sisn" in trace.names else (om - 2 if om else -1)
-            current = [name for k, name in active if om is not None and om != 1 and k == run]
+            # The running SISN's active state is the one worth showing.
+            run = running_sisn(trace, om)
+            current = [name for k, name in active if k == run]
             out["sisn_state"] = current[0] if current else None
         ports: dict[str, Any] = {}
         for name, port in (("servos", self.hal.servos), ("sensors", self.hal.sensors)):

@@ -38,7 +38,7 @@ import structlog
 
 from avisd.clock import VirtualClock, WallClock
 from avisd.config import Config
-from avisd.daemon import ControllerPort, Daemon, IAMNCController
+from avisd.daemon import ControllerPort, Daemon, IAMNCController, running_sisn
 from avisd.records import TickRecord
 from avisd.sdnotify import Notifier
 from hal.ports import Hal
@@ -244,10 +244,9 @@ class TrialWatch:
         self.state = None
         if rec.trace is not None and "mose.om" in rec.trace.names:
             om = round(rec.trace["mose.om"])
-            names = rec.trace.names
-            k = round(rec.trace["mose.sisn"]) if "mose.sisn" in names else om - 2  # the running SISN (DEV 8)
+            k = running_sisn(rec.trace, om)
             key = f"sisn{k}.state"
-            if om != 1 and k >= 0 and key in names:
+            if k >= 0 and key in rec.trace.names:
                 self.state = f"sisn{k}.s{round(rec.trace[key])}"
         if not any(attached):
             self.no_foot_ticks += 1

@@ -22,6 +22,9 @@ Rules:
 - LoCo's current relief (ControllerSettings loco_relief_*): while both feet hold, a pitch joint (M1, M2,
   M4) whose present current (obs.current_a) exceeds the bound has its goal eased against that current, a
   bounded offset that decays once a foot is free; a SISN starts LoCo again from none.
+- A SISN state's `comply` joints (ControllerSettings sisn_comply_*): while both feet hold, a listed joint
+  whose present current exceeds the bound has its AU3 memory stepped against that current each tick, so
+  the command follows the seat the magnets pull the sole into; AU3 keeps the result for the next state.
 - A SISN's [[branch]] keyframes are chosen once, from the frontal IRs and how long the front foot's
   present landing waited for IND0 steel (State.front_wait) on the tick MoSe enables it, or for a seated
   branch from the measured joints on the tick its state starts (the bend the seated feet span).
@@ -459,6 +462,17 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         au_prev[0, ap.au3_motor] = np.minimum(
             np.maximum(np.asarray(obs.joint_rad, dtype=np.float64), params.joint_min), params.joint_max
         )
+    if om != 1 and both_hold and obs.current_a is not None and s.sisn_comply_rate_rad > 0.0:
+        # DEV 8b (sisnK.toml comply): a state's complying joints yield to their present current while both
+        # feet hold: the AU3 memory steps against the current, so a seat the pipe allows replaces the pose
+        # the servo would otherwise hold against the magnets (SISN4's rolled front sole: 3 pads -> 4).
+        yields = sp.comply[s_new > 0.0].any(axis=0) if s_new.any() else None
+        if yields is not None and yields.any():
+            cur = obs.current_a
+            au_prev = au_prev.copy()
+            for j in np.flatnonzero(yields).tolist():
+                if abs(cur[j]) > s.sisn_comply_current_a:
+                    au_prev[0, ap.au3_motor.start + j] -= math.copysign(s.sisn_comply_rate_rad, cur[j])
     w_in, w_rs = params.aun_w_in[sel], params.aun_w_rs[sel]
     if branch:  # the running SISN's sensed [branch] keyframes
         w_in, w_rs = ap.w_in_branch[variant], ap.w_rs_branch[variant]

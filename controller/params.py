@@ -74,6 +74,8 @@ class SISNParams:
     lam: FloatArray
     wait: FloatArray  # 1.0 where the motion-wait inhibition applies
     adopt: FloatArray  # 1.0 where the state, on turning on, sets AU3's motor memory to the measured pose
+    # DEV 8b: (n_states, 6), 1.0 where the state yields that joint to its measured current (comply = [...])
+    comply: FloatArray
     not_wait: FloatArray  # 1 - wait
     alpha: FloatArray
     prev_idx: IntArray
@@ -357,6 +359,7 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         raise f.err("constants.alpha", f"must be within (0, 1], got {cv['alpha']}")
     n_states = sum(n // 2 for n in SISN_NEURONS)
     trig, lam, wait, alpha, prev, nxt, owner, adopt = [], [], [], [], [], [], [], []
+    comply: list[list[float]] = []
     offsets, counts, idle, release, snames, acts = [], [], [], [], [], []
     oms: list[int] = []
     replaces: list[int] = []
@@ -397,7 +400,9 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             key = f"s{2 * i}"
             path = key
             s = f.table(f.get(t, key, ""), path)
-            f.no_extra(s, ("does", "trigger", "actions", "alpha", "wait_for_motion", "adopt_pose"), path)
+            f.no_extra(
+                s, ("does", "trigger", "actions", "alpha", "wait_for_motion", "adopt_pose", "comply"), path
+            )
             does = str(f.get(s, "does", path))
             tr = f.get(s, "trigger", path)
             if tr == "internal":
@@ -426,6 +431,12 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             if not isinstance(ad, bool):
                 raise f.err(f"{path}.adopt_pose", f"must be true or false, got {ad!r}")
             adopt.append(1.0 if ad else 0.0)
+            yl = s.get("comply", [])
+            if not isinstance(yl, list) or any(j not in JOINTS for j in yl):
+                raise f.err(
+                    f"{path}.comply", f"must be a list of joint names out of {list(JOINTS)}, got {yl!r}"
+                )
+            comply.append([1.0 if j in yl else 0.0 for j in JOINTS])
             alpha.append(f.num(s.get("alpha", cv["alpha"]), f"{path}.alpha", 1e-4, 1.0))
             al = f.get(s, "actions", path)
             if not isinstance(al, list):
@@ -457,6 +468,7 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         wait=np.array(wait),
         not_wait=1.0 - np.array(wait),
         adopt=np.array(adopt),
+        comply=np.array(comply, dtype=np.float64).reshape(len(comply), len(JOINTS)),
         alpha=np.array(alpha),
         prev_idx=np.array(prev, dtype=np.intp),
         next_idx=np.array(nxt, dtype=np.intp),

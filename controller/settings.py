@@ -667,6 +667,19 @@ class ControllerSettings:
         metadata=_m("per-tick factor on the offset in single support", min=0.0, max=1.0),
     )
 
+    # --- SISN compliance (DEV 8b, issue 5, session 19): a state's `comply = [...]` joints yield to their
+    # measured current while it runs and both feet hold: the joint's AU3 memory steps sisn_comply_rate_rad
+    # per tick against a present current above sisn_comply_current_a. SISN4's rolled seat (s8) uses it on M3,
+    # so the magnet's pull can roll the front sole onto all four pads (sisn4.toml's header has the numbers).
+    sisn_comply_current_a: float = field(
+        default=0.3,
+        metadata=_m("a complying joint yields above this present current", "A", min=0.0, max=10.0),
+    )
+    sisn_comply_rate_rad: float = field(
+        default=0.001,
+        metadata=_m("how far per tick a complying joint's command steps (0 = off)", "rad", min=0.0, max=0.05),
+    )
+
     # --- IPN input filters (neural.md 6.10)
     ipn_deriv_gain: float = field(
         default=0.3, metadata=_m("low-pass gain of IR3/IR4 before the sign(d/dt) inputs", min=0.01, max=1.0)

@@ -91,3 +91,59 @@ def test_a_zero_rate_turns_the_relief_off() -> None:
     off = replace(P, settings=replace(S, loco_relief_rate_rad=0.0))
     st_ = replace(c.initial_state(off, np.array(off.joint_home)), blend=1.0)
     assert c.step(off, st_, _obs(_amps(2, 4.0)))[0].relief == (0.0,) * 6
+
+
+# --- SISN compliance (DEV 8b; sisnK.toml comply, ControllerSettings sisn_comply_*): while both feet hold, a
+# running state's complying joint whose present current exceeds sisn_comply_current_a has its AU3 memory
+# stepped sisn_comply_rate_rad against that current. SISN4's rolled seat (s8) complies on M3.
+ROLLED = -3.12  # M3 rolled to about -pi (sisn4.toml s2), inside the limits so the step is not clipped
+
+
+def _in_sisn4_s8(m3_rad: float = ROLLED) -> c.State:
+    st_ = c.initial_state(P, np.array(P.joint_home))
+    s8 = next(i for i, n in enumerate(P.sisn.state_names) if n.startswith("sisn4.s8:"))
+    on = np.eye(len(st_.sisn_s))[s8]
+    au = st_.au.copy()
+    au[0, P.aun.au3_motor.start + 3] = m3_rad
+    return replace(st_, om=2, run=4, sisn_s=on, sisn_o=np.zeros_like(on), au=au)
+
+
+def _m3_memory(st_: c.State) -> float:
+    return float(st_.au[0, P.aun.au3_motor.start + 3])
+
+
+def test_sisn4s_rolled_seat_complies_on_m3_as_the_data_says() -> None:
+    s8 = next(i for i, n in enumerate(P.sisn.state_names) if n.startswith("sisn4.s8:"))
+    assert P.sisn.comply[s8].tolist() == [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    assert not P.sisn.comply[np.arange(len(P.sisn.state_names)) != s8].any()
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_complying_joint_steps_its_memory_against_its_current_while_both_feet_hold(sign: float) -> None:
+    amps = sign * (S.sisn_comply_current_a + 0.2)
+    pushed, _, _ = c.step(P, _in_sisn4_s8(), _obs(_amps(3, amps)))
+    plain, _, _ = c.step(P, _in_sisn4_s8(), _obs(None))
+    assert pushed.active_states(P) == plain.active_states(P)
+    assert pushed.active_states(P)[0].startswith("sisn4.s8:")
+    assert S.sisn_comply_rate_rad > 0.0  # shipped on
+    assert _m3_memory(pushed) - _m3_memory(plain) == pytest.approx(-sign * S.sisn_comply_rate_rad)
+    m = P.aun.au3_motor
+    others = [m.start + k for k in range(6) if k != 3]
+    assert np.allclose(pushed.au[0, others], plain.au[0, others])  # the other joints do not yield
+
+
+def test_no_compliance_below_the_bound_on_one_foot_or_on_a_joint_the_state_does_not_list() -> None:
+    plain = _m3_memory(c.step(P, _in_sisn4_s8(), _obs(None))[0])
+    below = c.step(P, _in_sisn4_s8(), _obs(_amps(3, S.sisn_comply_current_a - 0.05)))[0]
+    assert _m3_memory(below) == pytest.approx(plain)
+    one_foot = c.step(P, _in_sisn4_s8(), _obs(_amps(3, -2.0), hind_steel=0.0))[0]
+    assert _m3_memory(one_foot) == pytest.approx(plain)
+    m1 = c.step(P, _in_sisn4_s8(), _obs(_amps(1, -2.0)))[0]  # M1 strains, but s8 complies on M3 only
+    p1 = c.step(P, _in_sisn4_s8(), _obs(None))[0]
+    assert np.allclose(m1.au[0, P.aun.au3_motor], p1.au[0, P.aun.au3_motor])
+
+
+def test_compliance_stops_at_the_joint_limit() -> None:
+    at_limit = _in_sisn4_s8(m3_rad=float(P.joint_min[3]))
+    nxt = c.step(P, at_limit, _obs(_amps(3, 2.0)))[0]  # pushes M3 further negative, past its limit
+    assert _m3_memory(nxt) == pytest.approx(float(P.joint_min[3]))

@@ -187,6 +187,13 @@ def test_adopt_pose_must_be_a_boolean(data):
         load_params(data_dir=data)
 
 
+@pytest.mark.parametrize("value", ['"M3"', '["M6"]', "[3]"])
+def test_comply_must_be_a_list_of_joint_names(data, value):
+    edit(data / "sisn4.toml", 'comply = ["M3"]', f"comply = {value}")
+    with pytest.raises(WeightsError, match=r"sisn4\.toml: s8\.comply: must be a list of joint names"):
+        load_params(data_dir=data)
+
+
 @pytest.mark.parametrize(
     ("old", "new", "message"),
     [
@@ -212,11 +219,11 @@ def test_two_sisns_on_one_om_need_replaces(data):
 
 
 def test_tracos_m3_targets_load_with_its_limits_and_a_rate():
-    # DEV 8: SISN4 rolls the front link (M3 to pi, turn_around) and unrolls it (cross_obstacle).
+    # DEV 8: SISN4 rolls the front link (M3 to -pi, turn_around) and unrolls it (cross_obstacle).
     p = load_params()
     s1, s2 = p.aun.layer_start[1], p.aun.layer_start[2]
     m3 = s2 + 3
-    for action, target in (("turn_around", 3.238), ("cross_obstacle", -0.074)):
+    for action, target in (("turn_around", -3.238), ("cross_obstacle", 0.074)):
         j = s1 + p.aun.action_names.index(action)
         col = p.sisn.n_states + j
         assert p.aun.w_in[4, m3, col] == pytest.approx(target)
@@ -225,6 +232,6 @@ def test_tracos_m3_targets_load_with_its_limits_and_a_rate():
 
 
 def test_an_m3_target_beyond_its_limit_is_named(data):
-    edit(data / "sisn4.toml", "M3 = 3.238,", "M3 = 3.5,")
+    edit(data / "sisn4.toml", "M3 = -3.238,", "M3 = -3.5,")
     with pytest.raises(WeightsError, match=r"sisn4\.toml: W_D\.turn_around\.M3"):
         load_params(data_dir=data)

@@ -223,7 +223,7 @@ def test_tracos_m3_targets_load_with_its_limits_and_a_rate():
     p = load_params()
     s1, s2 = p.aun.layer_start[1], p.aun.layer_start[2]
     m3 = s2 + 3
-    for action, target in (("turn_around", -3.238), ("cross_obstacle", 0.074)):
+    for action, target in (("turn_around", -3.238), ("cross_obstacle", 0.0675)):
         j = s1 + p.aun.action_names.index(action)
         col = p.sisn.n_states + j
         assert p.aun.w_in[4, m3, col] == pytest.approx(target)

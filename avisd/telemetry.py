@@ -226,7 +226,8 @@ def sim_pose_extra(world: Any) -> ExtraFn:
     Columns: world.<body>.x_m / .y_m / .z_m for SIM_POSE_BODIES (y: across the pipeline's plane, off the crown
     line), world.distance_mm, and where the world
     offers them world.{front,hind}_attached (1 = magnet on and steel within the attach gap: what
-    `min_attached_feet` counts) and world.{front,hind}_gap_mm (the air gap under each sole, inf = none). Uses
+    `min_attached_feet` counts), world.{front,hind}_gap_mm (the air gap under each sole, inf = none) and
+    world.{front,hind}_pads (which of the sole's four pads touch a pipe, a bit mask; 15 = seated flat). Uses
     `world.pose_points_m()` ({name: (x, y, z)}) if the world offers it, else the body origins of its MuJoCo
     model (`world.model.body(name).id`, `world.data.xpos`), read without importing mujoco. Called on the
     loop thread after the write phase, when the physics is not stepping.
@@ -239,6 +240,7 @@ def sim_pose_extra(world: Any) -> ExtraFn:
     distance_fn = getattr(world, "distance_mm", None)
     attached_fn = getattr(world, "feet_attached", None)
     gaps_fn = getattr(world, "sole_gaps_mm", None)
+    pads_fn = getattr(world, "pads_touching", None)
 
     def extra() -> dict[str, float]:
         out: dict[str, float] = {}
@@ -261,6 +263,8 @@ def sim_pose_extra(world: Any) -> ExtraFn:
             out["world.front_attached"], out["world.hind_attached"] = float(front), float(hind)
         if callable(gaps_fn):
             out["world.front_gap_mm"], out["world.hind_gap_mm"] = (float(g) for g in gaps_fn())
+        if callable(pads_fn):
+            out["world.front_pads"], out["world.hind_pads"] = (float(b) for b in pads_fn())
         return out
 
     return extra

@@ -30,6 +30,7 @@ def test_shipped_scenario_places_the_robot_attached_on_the_pipe(name: str) -> No
     world = make_world(name, seed=1)
     assert world.feet_attached() == (True, True)
     assert world.feet_in_contact() == (True, True)
+    assert world.pads_touching() == (0b1111, 0b1111)  # both soles seated flat on their four pads
     assert world.check_outcome() is None
 
 

@@ -452,11 +452,15 @@ class FakeAttachWorld(FakePoseWorld):
     def sole_gaps_mm(self) -> tuple[float, float]:
         return (math.inf, 0.4)
 
+    def pads_touching(self) -> tuple[int, int]:
+        return (0, 0b0111)
 
-def test_sim_pose_extra_records_which_feet_are_attached_and_their_gaps() -> None:
+
+def test_sim_pose_extra_records_which_feet_are_attached_their_gaps_and_pads() -> None:
     extra = sim_pose_extra(FakeAttachWorld())()
     assert extra["world.front_attached"] == 0.0 and extra["world.hind_attached"] == 1.0
     assert extra["world.front_gap_mm"] == math.inf and extra["world.hind_gap_mm"] == 0.4
+    assert extra["world.front_pads"] == 0.0 and extra["world.hind_pads"] == 7.0  # three pads down
 
 
 def test_sim_pose_extra_falls_back_to_the_model_body_origins() -> None:

@@ -136,6 +136,12 @@ class SimWorld:
             self._geom_foot[m.geom_bodyid == b] = k
         self._is_pipe_list: list[bool] = self._is_pipe.tolist()
         self._geom_foot_list: list[int] = self._geom_foot.tolist()
+        # Sole pad k of each foot (model.py: pads 0..3 at (+x,+y), (+x,-y), (-x,+y), (-x,-y)) -> its bit.
+        self._pad_bit: dict[int, tuple[int, int]] = {
+            m.geom(f"{body}_pad{k}").id: (foot, 1 << k)
+            for foot, body in enumerate(FOOT_BODIES)
+            for k in range(4)
+        }
         # The robot's geoms that should never touch a pipe: links, housings and the obstacle module (every
         # robot geom but the sole pads and plates), by name, for the runner's "collided" diagnosis.
         self._body_geom_name: dict[int, str] = {
@@ -559,6 +565,17 @@ class SimWorld:
                 if foot >= 0:
                     touching[foot] = True
             return (touching[0], touching[1])
+
+    def pads_touching(self) -> tuple[int, int]:
+        """Which sole pads touch a pipe now, a bit mask per foot (front, hind): bit k = pad k, at (+x, +y),
+        (+x, -y), (-x, +y), (-x, -y) of the foot's frame (model.py); 0b1111 = all four, seated flat."""
+        with self._lock:
+            out = [0, 0]
+            for g in self._touching_pipe():
+                hit = self._pad_bit.get(g)
+                if hit is not None:
+                    out[hit[0]] |= hit[1]
+            return (out[0], out[1])
 
     def body_contacts(self) -> tuple[str, ...]:
         """Names of the robot's non-sole geoms (links, housings, obstacle module) touching a pipe now."""

@@ -669,8 +669,9 @@ class ControllerSettings:
 
     # --- SISN compliance (DEV 8b, issue 5, session 19): a state's `comply = [...]` joints yield to their
     # measured current while it runs and both feet hold: the joint's AU3 memory steps sisn_comply_rate_rad
-    # per tick against a present current above sisn_comply_current_a. SISN4's rolled seat (s8) uses it on M3,
-    # so the magnet's pull can roll the front sole onto all four pads (sisn4.toml's header has the numbers).
+    # per tick against a present current above sisn_comply_current_a. SISN4's rolled seat (s8) uses it on M3
+    # and M4, so the magnet's pull can seat the front sole on all four pads (sisn4.toml's header has the
+    # numbers).
     sisn_comply_current_a: float = field(
         default=0.3,
         metadata=_m("a complying joint yields above this present current", "A", min=0.0, max=10.0),

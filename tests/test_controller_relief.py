@@ -95,7 +95,7 @@ def test_a_zero_rate_turns_the_relief_off() -> None:
 
 # --- SISN compliance (DEV 8b; sisnK.toml comply, ControllerSettings sisn_comply_*): while both feet hold, a
 # running state's complying joint whose present current exceeds sisn_comply_current_a has its AU3 memory
-# stepped sisn_comply_rate_rad against that current. SISN4's rolled seat (s8) complies on M3.
+# stepped sisn_comply_rate_rad against that current. SISN4's rolled seat (s8) complies on M3 and M4.
 ROLLED = -3.12  # M3 rolled to about -pi (sisn4.toml s2), inside the limits so the step is not clipped
 
 
@@ -112,9 +112,9 @@ def _m3_memory(st_: c.State) -> float:
     return float(st_.au[0, P.aun.au3_motor.start + 3])
 
 
-def test_sisn4s_rolled_seat_complies_on_m3_as_the_data_says() -> None:
+def test_sisn4s_rolled_seat_complies_on_m3_and_m4_as_the_data_says() -> None:
     s8 = next(i for i, n in enumerate(P.sisn.state_names) if n.startswith("sisn4.s8:"))
-    assert P.sisn.comply[s8].tolist() == [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    assert P.sisn.comply[s8].tolist() == [0.0, 0.0, 0.0, 1.0, 1.0, 0.0]
     assert not P.sisn.comply[np.arange(len(P.sisn.state_names)) != s8].any()
 
 
@@ -138,7 +138,7 @@ def test_no_compliance_below_the_bound_on_one_foot_or_on_a_joint_the_state_does_
     assert _m3_memory(below) == pytest.approx(plain)
     one_foot = c.step(P, _in_sisn4_s8(), _obs(_amps(3, -2.0), hind_steel=0.0))[0]
     assert _m3_memory(one_foot) == pytest.approx(plain)
-    m1 = c.step(P, _in_sisn4_s8(), _obs(_amps(1, -2.0)))[0]  # M1 strains, but s8 complies on M3 only
+    m1 = c.step(P, _in_sisn4_s8(), _obs(_amps(1, -2.0)))[0]  # M1 strains, but s8 complies on M3 and M4
     p1 = c.step(P, _in_sisn4_s8(), _obs(None))[0]
     assert np.allclose(m1.au[0, P.aun.au3_motor], p1.au[0, P.aun.au3_motor])
 

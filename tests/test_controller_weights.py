@@ -189,7 +189,7 @@ def test_adopt_pose_must_be_a_boolean(data):
 
 @pytest.mark.parametrize("value", ['"M3"', '["M6"]', "[3]"])
 def test_comply_must_be_a_list_of_joint_names(data, value):
-    edit(data / "sisn4.toml", 'comply = ["M3"]', f"comply = {value}")
+    edit(data / "sisn4.toml", 'comply = ["M3", "M4"]', f"comply = {value}")
     with pytest.raises(WeightsError, match=r"sisn4\.toml: s8\.comply: must be a list of joint names"):
         load_params(data_dir=data)
 

@@ -281,8 +281,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 break
         conds = params.aun.branches[run]
         branch = 0
-        for i, (mx, bmin, _, at, _, wait_min) in enumerate(conds):
+        for i, (mx, bmin, _, at, _, wait_min, roll_min) in enumerate(conds):
             sensed = l1 - l0 <= mx and bend >= bmin and state.front_wait >= wait_min
+            sensed = sensed and state.roll >= roll_min
             if at < 0 and sensed:  # a seated branch (at >= 0) is chosen below
                 branch = i + 1
                 break
@@ -437,7 +438,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
     # lands).
     if om != 1:
-        for i, (_, _, _, at, bend_max, _) in enumerate(params.aun.branches[run]):
+        for i, (_, _, _, at, bend_max, _, _) in enumerate(params.aun.branches[run]):
             if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5:
                 m1, m2, m4 = (float(obs.joint_rad[k]) for k in (1, 2, 4))
                 pitch = fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[2]

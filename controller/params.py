@@ -108,15 +108,16 @@ class AUNParams:
     au4: slice
     modes: dict[str, AUMode]
     # Optional sensed branches of a SISN (sisnK.toml [branch], or [[branch]] for several): branches[k] lists
-    # (ir1_minus_ir0_max_mm, bend_min_deg, variant, at_state, seated_bend_max_deg, front_wait_min_ticks) in
-    # the file's order; SISN k runs with the W_D / W_E^rs variant w_in_branch[variant] / w_rs_branch[variant]
-    # of the first whose conditions hold on the tick MoSe enables it (filtered IR1 - IR0 at most the bound,
-    # bend-angle neuron at least the minimum, the front foot's present landing waited at least that many
-    # ticks for IND0 steel: State.front_wait), else with its own tables. A seated branch (at_state >= 0, the
+    # (ir1_minus_ir0_max_mm, bend_min_deg, variant, at_state, seated_bend_max_deg, front_wait_min_ticks,
+    # roll_min_rad) in the file's order; SISN k runs with the W_D / W_E^rs variant w_in_branch[variant] /
+    # w_rs_branch[variant] of the first whose conditions hold on the tick MoSe enables it (filtered IR1 - IR0
+    # at most the bound, bend-angle neuron at least the minimum, the front foot's present landing waited at
+    # least that many ticks for IND0 steel: State.front_wait, the SPN's filtered roll at least roll_min_rad),
+    # else with its own tables. A seated branch (at_state >= 0, the
     # flat index of a state neuron; -1 for the others) is not chosen then but on the tick that state turns on,
     # when the pitch between the soles the measured joints give (loco.fk, deg: the bend two seated feet span)
     # is at most seated_bend_max_deg.
-    branches: tuple[tuple[tuple[float, float, int, int, float, int], ...], ...] = ((),) * N_SISN
+    branches: tuple[tuple[tuple[float, float, int, int, float, int, float], ...], ...] = ((),) * N_SISN
     # Per branch variant: the SISN's adopt flags (SISNParams.adopt) plus the states the branch's adopt_pose
     # list names, so a branch may drop a press's preload where its own keyframes need it.
     adopt_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
@@ -588,7 +589,7 @@ def _aun(
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks)
-    branch_cond: list[list[tuple[float, float, int, float, int]]] = [[] for _ in range(N_SISN)]
+    branch_cond: list[list[tuple[float, float, int, float, int, float]]] = [[] for _ in range(N_SISN)]
     branch_where: list[list[str]] = [[] for _ in range(N_SISN)]  # "branch" or "branch[i]", for messages
     adopt_branch: list[FloatArray] = []  # per branch variant, in variant order
     # Per SISN: an exteroceptive unit may run another mode while that SISN runs (sisnK.toml reflex_modes), as
@@ -618,7 +619,7 @@ def _aun(
         for bi, item in enumerate(raw_br if listed else [raw_br]):
             at = f"branch[{bi}]" if listed else "branch"
             br = sf.table(item, at)
-            sensed_keys = ("ir1_minus_ir0_max_mm", "bend_min_deg", "front_wait_min_ticks")
+            sensed_keys = ("ir1_minus_ir0_max_mm", "bend_min_deg", "front_wait_min_ticks", "roll_min_rad")
             keys = ("doc", *sensed_keys, "at_state", "seated_bend_max_deg")
             sf.no_extra(br, (*keys, "adopt_pose", "W_D", "W_E_rs"), at)
             sensed = any(k in br for k in sensed_keys)
@@ -626,9 +627,9 @@ def _aun(
             if sensed == seated:
                 raise sf.err(
                     at,
-                    "needs its condition, one kind: ir1_minus_ir0_max_mm, bend_min_deg and/or"
-                    " front_wait_min_ticks (chosen when MoSe enables the SISN), or at_state with"
-                    " seated_bend_max_deg (when that state starts)",
+                    "needs its condition, one kind: ir1_minus_ir0_max_mm, bend_min_deg,"
+                    " front_wait_min_ticks and/or roll_min_rad (chosen when MoSe enables the SISN), or"
+                    " at_state with seated_bend_max_deg (when that state starts)",
                 )
             key = f"{at}.ir1_minus_ir0_max_mm"
             mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
@@ -636,6 +637,9 @@ def _aun(
             wait_min = sf.num(br.get("front_wait_min_ticks", 0), f"{at}.front_wait_min_ticks", 0.0, 3000.0)
             if wait_min != int(wait_min):
                 raise sf.err(f"{at}.front_wait_min_ticks", f"must be whole ticks, got {wait_min!r}")
+            roll_min = -math.inf
+            if "roll_min_rad" in br:
+                roll_min = sf.num(br["roll_min_rad"], f"{at}.roll_min_rad", -0.5, 0.5)
             at_idx, smax = -1, 0.0
             if seated:
                 if "at_state" not in br or "seated_bend_max_deg" not in br:
@@ -646,7 +650,7 @@ def _aun(
                     raise sf.err(f"{at}.at_state", f"no state {st!r} in this SISN (a name like 's18')")
                 at_idx = found
                 smax = sf.num(br["seated_bend_max_deg"], f"{at}.seated_bend_max_deg", -180.0, 180.0)
-            branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min)))
+            branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min))
             ad = sisn.adopt.copy()
             names = br.get("adopt_pose", [])
             if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
@@ -749,8 +753,10 @@ def _aun(
         modes=modes,
         branches=tuple(
             tuple(
-                (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait)
-                for (mx, bmin, at_idx, smax, wait), sel in zip(branch_cond[k], branch_sel[k], strict=True)
+                (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait, roll_min)
+                for (mx, bmin, at_idx, smax, wait, roll_min), sel in zip(
+                    branch_cond[k], branch_sel[k], strict=True
+                )
             )
             for k in range(N_SISN)
         ),

@@ -7,6 +7,7 @@ angle theta, met by IR0 (forward) and IR1 (45 deg up, mose_ir1_above_ir0_mm high
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -108,6 +109,25 @@ def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_b
     # sisn0.toml DEV 7h: the overhang branch from 101 deg, the leaning wall's from 92.5, else the wall's own.
     st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
     assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
+
+
+@pytest.mark.parametrize(("roll_rad", "branch"), [(0.0, 0), (-0.003, 0), (0.003, 1)])
+def test_sisn4_rolls_to_plus_pi_when_it_arrives_rolled_the_other_way(roll_rad: float, branch: int) -> None:
+    # sisn4.toml "The roll's side": a filtered roll above roll_min_rad as OM 2 starts picks the mirrored roll.
+    r0, r1 = readings(135.0, 50.0)
+    st_ = c.initial_state(P, np.array(P.joint_home))
+    o = replace(_double_support(P, r0, r1, 32.0), roll_rad=roll_rad)
+    for _ in range(P.settings.mose_persist_ticks + 5):
+        st_, _, _ = c.step(P, st_, o)
+        if st_.om != 1:
+            break
+    assert (st_.om, st_.run, st_.branch) == (2, 4, branch)
+    if branch:
+        s1, m3 = P.aun.layer_start[1], P.aun.layer_start[2] + 3
+        variant = P.aun.branches[4][0][2]
+        for action, target in (("turn_around", 3.238), ("cross_obstacle", -0.0675)):
+            col = P.sisn.n_states + s1 + P.aun.action_names.index(action)
+            assert P.aun.w_in_branch[variant, m3, col] == pytest.approx(target)
 
 
 @pytest.mark.parametrize("theta_deg", [122.0, 135.0])

@@ -187,6 +187,12 @@ def test_adopt_pose_must_be_a_boolean(data):
         load_params(data_dir=data)
 
 
+def test_a_branchs_roll_condition_out_of_range_is_named(data):
+    edit(data / "sisn4.toml", "roll_min_rad = 0.0001", "roll_min_rad = 2.0")
+    with pytest.raises(WeightsError, match=r"sisn4\.toml: branch\.roll_min_rad"):
+        load_params(data_dir=data)
+
+
 @pytest.mark.parametrize("value", ['"M3"', '["M6"]', "[3]"])
 def test_comply_must_be_a_list_of_joint_names(data, value):
     edit(data / "sisn4.toml", 'comply = ["M3", "M4"]', f"comply = {value}")

@@ -467,8 +467,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         # DEV 8b (sisnK.toml comply): a state's complying joints yield to their present current while both
         # feet hold: the AU3 memory steps against the current, so a seat the pipe allows replaces the pose
         # the servo would otherwise hold against the magnets (SISN4's rolled front sole: 3 pads -> 4).
-        yields = sp.comply[s_new > 0.0].any(axis=0) if s_new.any() else None
-        if yields is not None and yields.any():
+        yields = sp.comply[s_new > 0.0].any(axis=0)  # no state on: none
+        if yields.any():
             cur = obs.current_a
             au_prev = au_prev.copy()
             for j in np.flatnonzero(yields).tolist():

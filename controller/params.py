@@ -588,7 +588,8 @@ def _aun(
     # W_E_rs override that SISN's own tables on top (issue 5: SISN0's overhang keyframes).
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
-    # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks)
+    # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks,
+    # roll min rad)
     branch_cond: list[list[tuple[float, float, int, float, int, float]]] = [[] for _ in range(N_SISN)]
     branch_where: list[list[str]] = [[] for _ in range(N_SISN)]  # "branch" or "branch[i]", for messages
     adopt_branch: list[FloatArray] = []  # per branch variant, in variant order

@@ -87,6 +87,7 @@ class State:
     prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with
     relief: tuple[float, ...] = (0.0,) * 6  # LoCo's current-relief offsets on the goals M0..M5 (rad)
     front_wait: int = 0  # ticks the front foot's present landing (in LoCo) waited, magnet on, for IND0 steel
+    overhang: float = 0.0  # overhang neuron (A): the stance ankle's current in single support, low-passed
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -316,6 +317,30 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     fr, hr = magnets(o2 / lp.cpg_amp, s.em_overlap)
     td = state.td
     terrain = STRAIGHT if leaving else state.terrain
+    # Seat press (issue 5, overhangs): a foot that reports steel is not yet a foot that bears on the pipe.
+    # The inductive sensor switches within 4 mm, and under an overhang gravity holds a landed foot off the
+    # pipe instead of settling it: the hind sole, carrying the robot alone, tips on its pads by ~0.01 rad,
+    # so the front sole stopped 2.8-3.5 mm short with its joints on the command, on steel, and LoCo let
+    # the hind foot go (a 115-125 deg pipe, seed 0: both feet off, a fall). So from the tick a foot's
+    # magnet comes on (it lands), once it holds, the touch-down neuron presses it on until its measured
+    # height stays terrain_seat_m off the command (the pipe bears on it), and the other foot waits.
+    # Only under an overhang (the overhang neuron above loco_overhang_current_a): on a 45 deg incline the same
+    # press on a hind foot that had landed on three pads left the pipe model its residue, and the feet drifted
+    # 5-7 mm off the crown within four steps (exp2-pipeline seed 0: 4/10 reached the end, against 9/10).
+    overhang = state.overhang
+    if om == 1 and not leaving and obs.current_a is not None and front_holds != hind_holds:
+        ankle = float(obs.current_a[1] if hind_holds else obs.current_a[4])
+        overhang += s.loco_overhang_gain * (ankle - overhang)
+    if om == 1 and not leaving and s.terrain_seat_m > 0.0 and overhang > s.loco_overhang_current_a:
+        if fr and not state.em[0]:
+            terrain = replace(terrain, seat=1)
+        elif hr and not state.em[1]:
+            terrain = replace(terrain, seat=2)
+        elif (terrain.seat == 1 and not fr) or (terrain.seat == 2 and not hr):
+            terrain = replace(terrain, seat=0)
+    elif terrain.seat:
+        terrain = replace(terrain, seat=0)
+    seat = terrain.seat if om == 1 else 0
     # Touch-down wait: the CPG does not leave a double-support window until the foot that just landed
     # holds on steel (IND), and the touch-down neuron presses that foot down meanwhile, unless the foot
     # already touches at toe and heel or steps again. Once a foot that had to wait holds, the gait stays
@@ -323,8 +348,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # let go by then, as at every step, so nothing pushes on the landed foot while its magnet pulls it flat,
     # and the free foot's pitch follows the landed foot's tip (_terrain_wait). Keeping both feet on for it
     # instead did worse (+10 deg 5/10 against 7/10, and -5 deg gained ticks with no foot attached).
-    hind_wait = om == 1 and not fr and (not hind_holds or terrain.landing == 2)
-    front_wait = om == 1 and not hr and (not front_holds or terrain.landing == 1)
+    hind_wait = om == 1 and not fr and (not hind_holds or terrain.landing == 2 or seat == 2)
+    front_wait = om == 1 and not hr and (not front_holds or terrain.landing == 1 or seat == 1)
     if hind_wait or front_wait:
         foot = 2 if hind_wait else 1
         holds = hind_holds if hind_wait else front_holds
@@ -337,6 +362,15 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             td = min(s.touchdown_max_m, td + s.touchdown_rate_m)
     else:
         td = td * s.touchdown_decay
+    if seat and (front_holds if seat == 1 else hind_holds):
+        measured, commanded = _front_poses(s, lp, obs.joint_rad, state.mn)
+        bears = (measured[1] - commanded[1]) * (1.0 if seat == 1 else -1.0) >= s.terrain_seat_m
+        if bears or abs(state.td) >= s.terrain_seat_max_m:
+            terrain = replace(terrain, seat=0)
+        elif seat == 1:
+            td = min(s.touchdown_max_m, state.td + s.touchdown_rate_m)
+        else:
+            td = max(-s.touchdown_max_m, state.td - s.touchdown_rate_m)
     if terrain.restep == 1:
         # A new step starts without the press: the pipe stopped the foot where it touched, so pressing on
         # while it is carried forward would drag it, magnet on, and lever the other foot off (seen, +10 deg).
@@ -385,7 +419,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             speed,
             free,
             lift_off,
-            both_hold and terrain.landing == 0,
+            both_hold and terrain.landing == 0 and terrain.seat == 0,
             not hind_holds,
         )
         td = 0.0 if refit else td
@@ -544,6 +578,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 relief[1],
                 relief[2],
                 relief[4],
+                overhang,
             ],
             ipn,
             s_new,
@@ -586,6 +621,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         terrain=terrain,
         prime_count=prime_count,
         relief=relief,
+        overhang=overhang,
         front_wait=landing_wait,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)

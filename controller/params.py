@@ -782,6 +782,7 @@ def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names += ["loco.touchdown", "loco.terrain.theta_rad", "loco.terrain.a_hind_m", "loco.terrain.dx_m"]
     names += ["loco.terrain.dz_m", "loco.terrain.pitch_rad"]
     names += ["loco.relief.M1_rad", "loco.relief.M2_rad", "loco.relief.M4_rad"]
+    names += ["loco.overhang_a"]  # the overhang neuron: the stance ankle's current in single support (State)
     names += [f"ipn.n{j}" for j in range(N_IPN)]
     flat_names = []
     for k, (off, m) in enumerate(zip(sisn.offsets, sisn.counts, strict=True)):

@@ -346,6 +346,39 @@ class ControllerSettings:
             max=50.0,
         ),
     )
+    loco_overhang_gain: float = field(
+        default=0.05,
+        metadata=_m(
+            "low-pass gain of the overhang neuron on the stance ankle's current (M1 while only the hind foot "
+            "holds, M4 while only the front does)",
+            min=0.0,
+            max=1.0,
+        ),
+    )
+    loco_overhang_current_a: float = field(
+        default=0.7,
+        metadata=_m(
+            "overhang neuron reading above which landed feet get the seat press (level pipe -2.5..-2.9 A, "
+            "vertical -0.4..+0.4, a 15 deg overhang +1.1, 45 deg +2.3)",
+            "A",
+            min=-10.0,
+            max=10.0,
+        ),
+    )
+    terrain_seat_m: float = field(
+        default=0.0015,
+        metadata=_m(
+            "a landed foot on steel is pressed on until its measured height stays this far off the command "
+            "(it bears on the pipe; 0 = off)",
+            "m",
+            min=0.0,
+            max=0.01,
+        ),
+    )
+    terrain_seat_max_m: float = field(
+        default=0.008,
+        metadata=_m("the seat press stops once the touch-down press reaches this", "m", min=0.0, max=0.05),
+    )
     terrain_block_m: float = field(
         default=0.004,
         metadata=_m(

@@ -31,7 +31,7 @@ class Terrain:
     of its new step (0 = none); landing: the foot in a touch-down wait (0 none, 1 front, 2 hind), wait: its
     ticks, toe_mm / heel_mm: its filtered toe and heel IRs; fresh: a wait has just ended, so the next seated
     tick fits the model to the measured pose; primed: the bend was read ahead by the frontal IRs (MoSe
-    leaves it to LoCo).
+    leaves it to LoCo); seat: the foot that landed and is not yet seated (0 none, 1 front, 2 hind).
     """
 
     theta: float = 0.0
@@ -49,6 +49,7 @@ class Terrain:
     heel_mm: float = 0.0
     fresh: bool = False
     primed: bool = False
+    seat: int = 0
 
 
 def point(a_m: float, theta_rad: float) -> tuple[float, float, float]:

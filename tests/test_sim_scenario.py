@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from hal.sim.scenario import parse_scenario
 SHIPPED = (
     "straight",
     "straight-vertical",
+    "straight-overhang",
     "exp1-minus45",
     "exp1-flange",
     "exp1-plus45",
@@ -66,6 +68,17 @@ def test_unknown_top_level_table_is_an_error() -> None:
 def test_unknown_shipped_name_suggests_the_closest() -> None:
     with pytest.raises(ScenarioError, match="exp1-plus90"):
         load_scenario("exp1-plus09")
+
+
+def test_a_first_pitch_past_vertical_puts_the_robot_under_the_pipe_and_past_180_is_an_error() -> None:
+    world = make_world("straight-overhang", seed=0)
+    assert world.feet_attached() == (True, True)
+    feet_z = [float(world.data.body(b).xpos[2]) for b in ("front_foot", "hind_foot")]  # as feet_s_mm
+    axis_z = [math.sin(math.radians(115.0)) * s / 1000.0 for s in world.feet_s_mm()]
+    assert all(f < a for f, a in zip(feet_z, axis_z, strict=True))  # below the pipe's axis: its underside
+    raw = {"segment": [{"length_mm": 1000.0, "pitch_deg": 181.0}], "goal": {"at_mm": 500.0}}
+    with pytest.raises(ScenarioError, match=r"segment\[1\]\.pitch_deg: must be within \[-180.0, 180.0\]"):
+        parse_scenario(raw, "o.toml")
 
 
 def test_elbow_needs_a_radius() -> None:

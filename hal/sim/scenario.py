@@ -5,7 +5,8 @@ Rules:
 - No mujoco here: the geometry is plain numbers; hal/sim/model.py turns it into MJCF.
 - Conventions (also in the README text of the sim):
   * The pipeline lies in the world x-z plane (x = first crawl direction when level, z up). Segment 1 starts
-    at the origin with slope `pitch_deg` (+ rises in the crawl direction).
+    at the origin with slope `pitch_deg` (+ rises in the crawl direction; beyond +-90 the crown, the robot's
+    side, faces down: an overhang).
   * Segment i >= 2 turns by `bend_deg` from segment i-1: + bends toward the robot's side (concave: the next
     pipe rises in front of a robot on the crown), - bends away (convex).
   * `length_mm` is measured between corners (the intersections of the straight centrelines), as on a pipe
@@ -233,7 +234,7 @@ def parse_scenario(raw: dict[str, Any], where: str) -> Scenario:
                     raise ScenarioError(
                         f"{where}: {p}{key}: not allowed on the first segment (it has no joint before it)"
                     )
-            pitch = _num(tab, "pitch_deg", where, p, 0.0, -90.0, 90.0)
+            pitch = _num(tab, "pitch_deg", where, p, 0.0, -180.0, 180.0)
             segments.append(Segment(length_mm=length, pitch_deg=pitch))
             continue
         if "pitch_deg" in tab:

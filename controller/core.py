@@ -87,7 +87,9 @@ class State:
     prime_count: int = 0  # ticks in a row the low bend neuron has read a bend LoCo may be primed with
     relief: tuple[float, ...] = (0.0,) * 6  # LoCo's current-relief offsets on the goals M0..M5 (rad)
     front_wait: int = 0  # ticks the front foot's present landing (in LoCo) waited, magnet on, for IND0 steel
-    overhang: float = 0.0  # overhang neuron (A): the stance ankle's current in single support, low-passed
+    overhang: tuple[float, float] = (0.0, 0.0)  # overhang neurons (A): M1 hind foot alone, M4 front alone
+    overhung: bool = False  # latched from the overhang neurons: LoCo presses landings on and crawls folded
+    fold: float = 0.0  # LoCo's overhang fold: what it takes off the CPG's feet spacing (m)
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -317,21 +319,40 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     fr, hr = magnets(o2 / lp.cpg_amp, s.em_overlap)
     td = state.td
     terrain = STRAIGHT if leaving else state.terrain
-    # Seat press (issue 5, overhangs): a foot that reports steel is not yet a foot that bears on the pipe.
-    # The inductive sensor switches within 4 mm, and under an overhang gravity holds a landed foot off the
-    # pipe instead of settling it: the hind sole, carrying the robot alone, tips on its pads by ~0.01 rad,
-    # so the front sole stopped 2.8-3.5 mm short with its joints on the command, on steel, and LoCo let
-    # the hind foot go (a 115-125 deg pipe, seed 0: both feet off, a fall). So from the tick a foot's
+    # Overhang neurons (issue 5, session 20). Under a pipe pitched past vertical the stance ankle carries the
+    # robot against gravity pulling it off the pipe. Two leaky integrators read it, each only in its own
+    # phase of single support (one magnet off, the other foot on steel): M1's current while only the hind
+    # foot holds (hind_a), M4's while only the front does (front_a). Measured, unfolded (A, M1 / M4): level
+    # -2.9 / -2.5, 45 deg incline -1.8 / -2.1, vertical +0.4 / -0.4, a 15 deg overhang +1.1 / +0.4, 25 deg
+    # +1.5 / +0.8, 45 deg +2.3 / +1.6. One neuron on both ankles swung with the gait's phase across its bound
+    # (100 deg: -0.2..+0.9 A), and what it enabled toggled every step. LoCo is "overhung" (latched) once
+    # either reads above its on bound, and stays so until both read below their off bounds (folded, the
+    # loads drop: 105 deg reads +0.95 / -0.04).
+    ovh_hind, ovh_front = state.overhang
+    single = f0 != h0 and (hind_holds if h0 else front_holds)  # an IND flicker, magnets on, is no swing
+    if om == 1 and not leaving and obs.current_a is not None and single:
+        g = s.loco_overhang_gain
+        if h0:
+            ovh_hind += g * (float(obs.current_a[1]) - ovh_hind)
+        else:
+            ovh_front += g * (float(obs.current_a[4]) - ovh_front)
+    if ovh_hind > s.loco_overhang_m1_on_a or ovh_front > s.loco_overhang_m4_on_a:
+        overhung = True
+    elif ovh_hind < s.loco_overhang_m1_off_a and ovh_front < s.loco_overhang_m4_off_a:
+        overhung = False
+    else:
+        overhung = state.overhung
+    # Seat press: a foot that reports steel is not yet a foot that bears on the pipe. The inductive sensor
+    # switches within 4 mm, and under an overhang gravity holds a landed foot off the pipe instead of
+    # settling it: the hind sole, carrying the robot alone, tips on its pads by ~0.01 rad, so the front sole
+    # stopped 2.8-3.5 mm short with its joints on the command, on steel, and LoCo let the hind foot go
+    # (105-135 deg pipes, seed 0: both feet off at the first steps). So, overhung, from the tick a foot's
     # magnet comes on (it lands), once it holds, the touch-down neuron presses it on until its measured
-    # height stays terrain_seat_m off the command (the pipe bears on it), and the other foot waits.
-    # Only under an overhang (the overhang neuron above loco_overhang_current_a): on a 45 deg incline the same
-    # press on a hind foot that had landed on three pads left the pipe model its residue, and the feet drifted
-    # 5-7 mm off the crown within four steps (exp2-pipeline seed 0: 4/10 reached the end, against 9/10).
-    overhang = state.overhang
-    if om == 1 and not leaving and obs.current_a is not None and front_holds != hind_holds:
-        ankle = float(obs.current_a[1] if hind_holds else obs.current_a[4])
-        overhang += s.loco_overhang_gain * (ankle - overhang)
-    if om == 1 and not leaving and s.terrain_seat_m > 0.0 and overhang > s.loco_overhang_current_a:
+    # height stays terrain_seat_m off the command (the pipe bears on it), and the other foot waits. Not on
+    # other pipes: on a 45 deg incline the same press on a hind foot that had landed on three pads left the
+    # pipe model its residue, and the feet drifted 5-7 mm off the crown within four steps (exp2-pipeline
+    # seed 0: 4/10 reached the end, against 9/10).
+    if om == 1 and not leaving and s.terrain_seat_m > 0.0 and overhung:
         if fr and not state.em[0]:
             terrain = replace(terrain, seat=1)
         elif hr and not state.em[1]:
@@ -380,7 +401,17 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # Full lift from the slower of the two speed commands on (a start-up ramp lifts gradually; slow steps
     # near an obstacle still clear the pipe).
     sp_lift = min(s.sp_crawl, s.sp_near) if s.sp_near > 0.0 else s.sp_crawl
-    d_cpg = lp.d0_m + s.stride_gain_m * v
+    # Overhang fold: under an overhang LoCo crawls folded tighter, the CPG's spacing less `fold`. Each front
+    # release puts the hind foot alone under the whole robot, and under a 45 deg overhang that load peaked
+    # at the magnet's hold (M1 3.1 A, 2.2 A held): 3/10 at 135 deg, the rest peeled at the first release;
+    # 0.1 m tighter, the front foot lets go 0.18 m from the hind, and 30/30 (seeds 0-2) crawled on. The fold
+    # moves toward its target (overhung or not) only while a foot swings (in double support the chain is
+    # closed between the two seated feet), at loco_overhang_fold_rate_m per tick.
+    fold = state.fold
+    if om == 1 and single:
+        goal = s.loco_overhang_fold_m if overhung else 0.0
+        fold += _clip(goal - fold, s.loco_overhang_fold_rate_m)
+    d_cpg = lp.d0_m - fold + s.stride_gain_m * v
     # Primed from the frontal IRs (DEV, issue 5: gentle concave bends): the low bend neuron has read a bend
     # ahead with IR2 meeting it for terrain_prime_persist_ticks (never within MoSe's refractory time after a
     # transition: a foot just seated by a SISN may sit nose down, and IR2 then reads short of the flat pipe,
@@ -578,7 +609,10 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 relief[1],
                 relief[2],
                 relief[4],
-                overhang,
+                ovh_hind,
+                ovh_front,
+                1.0 if overhung else 0.0,
+                fold,
             ],
             ipn,
             s_new,
@@ -621,7 +655,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         terrain=terrain,
         prime_count=prime_count,
         relief=relief,
-        overhang=overhang,
+        overhang=(ovh_hind, ovh_front),
+        overhung=overhung,
+        fold=fold,
         front_wait=landing_wait,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)

@@ -349,21 +349,54 @@ class ControllerSettings:
     loco_overhang_gain: float = field(
         default=0.05,
         metadata=_m(
-            "low-pass gain of the overhang neuron on the stance ankle's current (M1 while only the hind foot "
-            "holds, M4 while only the front does)",
+            "low-pass gain of the overhang neurons on the stance ankle's current (M1 while only the hind "
+            "foot holds, M4 while only the front does)",
             min=0.0,
             max=1.0,
         ),
     )
-    loco_overhang_current_a: float = field(
-        default=0.7,
+    loco_overhang_m1_on_a: float = field(
+        default=1.0,
         metadata=_m(
-            "overhang neuron reading above which landed feet get the seat press (level pipe -2.5..-2.9 A, "
-            "vertical -0.4..+0.4, a 15 deg overhang +1.1, 45 deg +2.3)",
+            "LoCo is overhung (seat press, fold) once the hind overhang neuron (M1's current while only the "
+            "hind foot holds) reads above this (vertical +0.4 A, a 15 deg overhang +1.1, 45 deg +2.3)",
             "A",
             min=-10.0,
             max=10.0,
         ),
+    )
+    loco_overhang_m4_on_a: float = field(
+        default=1.0,
+        metadata=_m(
+            "... or the front one (M4's current while only the front foot holds) above this (vertical "
+            "-0.4 A, 15 deg +0.4, 45 deg +1.6; a +35 deg concave corner between the feet up to +0.63)",
+            "A",
+            min=-10.0,
+            max=10.0,
+        ),
+    )
+    loco_overhang_m1_off_a: float = field(
+        default=0.6,
+        metadata=_m(
+            "overhung, LoCo stays so until the hind neuron reads below this ...", "A", min=-10.0, max=10.0
+        ),
+    )
+    loco_overhang_m4_off_a: float = field(
+        default=-0.2,
+        metadata=_m("... and the front one below this", "A", min=-10.0, max=10.0),
+    )
+    loco_overhang_fold_m: float = field(
+        default=0.10,
+        metadata=_m(
+            "overhung (loco_overhang_*), LoCo takes this off the CPG's feet spacing (0 = off)",
+            "m",
+            min=0.0,
+            max=0.2,
+        ),
+    )
+    loco_overhang_fold_rate_m: float = field(
+        default=0.004,
+        metadata=_m("how fast the overhang fold moves, per tick of single support", "m", min=0.0, max=0.01),
     )
     terrain_seat_m: float = field(
         default=0.0015,

@@ -1,12 +1,14 @@
-"""LoCo under an overhang (issue 5, session 20): the overhang neuron and the seat press (controller/core.py).
+"""LoCo under an overhang (issue 5, session 20): the overhang neurons, the seat press and the fold (core.py).
 
-The overhang neuron low-passes the stance ankle's present current while LoCo holds by one foot (M1 while
-only the hind foot holds, M4 while only the front does): about -2.5 A on a level pipe, 0 on a vertical one,
-+1 to +2.3 A under a 15 to 45 deg overhang (measured, tests/test_transitions_overhang.py). Above
-loco_overhang_current_a, a foot that lands (its magnet comes on) and holds is pressed on by the touch-down
-neuron until its measured height stays terrain_seat_m off the command, and the other foot waits for that.
-The plants here: `run` reads the joints at home whatever is commanded (the pipe stops the landed foot at
-once), `run_following` reads them where the last command put them (nothing stops it: free air).
+Two overhang neurons low-pass the stance ankle's present current while LoCo holds by one foot: M1's while
+only the hind foot holds, M4's while only the front does (level pipe about -2.9 / -2.5 A, vertical +0.4 /
+-0.4, 45 deg overhang +2.3 / +1.6, measured in the simulated world, README). LoCo is overhung (latched) once
+either reads above its on bound, and stays so until both read below their off bounds. Overhung, a foot that
+lands (its magnet comes on) and holds is pressed on by the touch-down neuron until its measured height stays
+terrain_seat_m off the command, and the other foot waits for that; and the fold grows, in single support,
+toward loco_overhang_fold_m taken off the CPG's spacing. The plants here: `run` reads the joints at home
+whatever is commanded (the pipe stops the landed foot at once), `run_following` reads them where the last
+command put them (nothing stops it: free air).
 """
 
 from __future__ import annotations
@@ -17,20 +19,23 @@ import numpy as np
 import pytest
 
 import controller as c
+from controller.loco import fk
 from tests.fakes import controller_obs as obs
 
 P = c.load_params()
 S = P.settings
-OVER = S.loco_overhang_current_a + 1.0  # a reading well above the bound
+OVER = (S.loco_overhang_m1_on_a + 1.0, S.loco_overhang_m4_on_a + 1.0)  # well above both on bounds
 
 
 def _amps(m1: float = 0.0, m4: float = 0.0) -> np.ndarray:
     return np.array([0.0, m1, 0.0, 0.0, m4, 0.0])
 
 
-def _run(n: int, overhang: float, follow: bool) -> list[tuple[c.State, c.Command, c.Trace]]:
-    """n ticks of crawling from home with the overhang neuron preset (no currents read: it holds)."""
-    s = replace(c.initial_state(P, P.joint_home), overhang=overhang)
+def _run(
+    n: int, overhang: tuple[float, float], follow: bool, overhung: bool = False
+) -> list[tuple[c.State, c.Command, c.Trace]]:
+    """n ticks of crawling from home with the overhang neurons preset (no currents read: they hold)."""
+    s = replace(c.initial_state(P, P.joint_home), overhang=overhang, overhung=overhung)
     mag, q = (True, True), P.joint_home.copy()
     out = []
     for _ in range(n):
@@ -50,27 +55,51 @@ def _first_landing(out: list[tuple[c.State, c.Command, c.Trace]], foot: int) -> 
     raise AssertionError("no landing")
 
 
-@pytest.mark.parametrize(("hind", "front", "ankle"), [(1.0, 0.0, 1), (0.0, 1.0, 4)])
-def test_the_overhang_neuron_low_passes_the_stance_ankle_current_in_single_support(
-    hind: float, front: float, ankle: int
+@pytest.mark.parametrize(("hind", "front", "k"), [(1.0, 0.0, 0), (0.0, 1.0, 1)])
+def test_each_overhang_neuron_low_passes_its_stance_ankle_current_in_its_own_single_support(
+    hind: float, front: float, k: int
 ) -> None:
     s0 = c.initial_state(P, P.joint_home)
     amps = _amps(m1=2.0, m4=-3.0)
-    o = replace(obs(steel=(front, hind)), current_a=amps)
+    o = replace(obs(steel=(front, hind), magnets=(front > 0.0, hind > 0.0)), current_a=amps)
     s1, _, tr = c.step(P, s0, o)
-    want = S.loco_overhang_gain * float(amps[ankle])
-    assert s1.overhang == pytest.approx(want)
-    assert tr["loco.overhang_a"] == pytest.approx(want)
+    reading = float(amps[1] if k == 0 else amps[4])
+    want = S.loco_overhang_gain * reading
+    assert s1.overhang[k] == pytest.approx(want) and s1.overhang[1 - k] == 0.0
+    assert tr["loco.overhang.hind_a" if k == 0 else "loco.overhang.front_a"] == pytest.approx(want)
     s2 = c.step(P, s1, o)[0]
-    assert s2.overhang == pytest.approx(want + S.loco_overhang_gain * (float(amps[ankle]) - want))
+    assert s2.overhang[k] == pytest.approx(want + S.loco_overhang_gain * (reading - want))
 
 
-def test_in_double_support_or_without_currents_the_overhang_neuron_holds() -> None:
-    s0 = replace(c.initial_state(P, P.joint_home), overhang=1.5)
+def test_in_double_support_or_without_currents_the_overhang_neurons_hold() -> None:
+    s0 = replace(c.initial_state(P, P.joint_home), overhang=(1.5, 0.5))
     both = c.step(P, s0, replace(obs(), current_a=_amps(m1=-2.0, m4=-2.0)))[0]
-    assert both.overhang == 1.5
-    blind = c.step(P, s0, obs(steel=(0.0, 1.0)))[0]  # single support, no currents read
-    assert blind.overhang == 1.5
+    assert both.overhang == (1.5, 0.5)
+    blind = c.step(P, s0, obs(steel=(0.0, 1.0), magnets=(False, True)))[0]  # single support, no currents
+    assert blind.overhang == (1.5, 0.5)
+    # a front IND that flickers off with both magnets on is no swing
+    flicker = c.step(P, s0, replace(obs(steel=(0.0, 1.0)), current_a=_amps(m1=3.0)))[0]
+    assert flicker.overhang == (1.5, 0.5)
+
+
+@pytest.mark.parametrize(
+    ("readings", "before", "after"),
+    [
+        ((S.loco_overhang_m1_on_a + 0.1, -2.5), False, True),  # the hind neuron alone turns it on
+        ((-2.9, S.loco_overhang_m4_on_a + 0.1), False, True),  # the front one alone too
+        ((S.loco_overhang_m1_on_a - 0.1, S.loco_overhang_m4_on_a - 0.1), False, False),
+        ((S.loco_overhang_m1_off_a + 0.1, S.loco_overhang_m4_off_a - 0.1), True, True),  # latched
+        ((S.loco_overhang_m1_off_a - 0.1, S.loco_overhang_m4_off_a + 0.1), True, True),
+        ((S.loco_overhang_m1_off_a - 0.1, S.loco_overhang_m4_off_a - 0.1), True, False),  # both below: off
+    ],
+)
+def test_overhung_is_latched_between_the_on_and_off_bounds(
+    readings: tuple[float, float], before: bool, after: bool
+) -> None:
+    s0 = replace(c.initial_state(P, P.joint_home), overhang=readings, overhung=before)
+    s1, _, tr = c.step(P, s0, obs())
+    assert s1.overhung is after
+    assert tr["loco.overhung"] == (1.0 if after else 0.0)
 
 
 def test_under_an_overhang_a_landed_front_foot_in_free_air_is_pressed_up_to_the_limit() -> None:
@@ -98,12 +127,14 @@ def test_the_hind_foot_is_pressed_on_too() -> None:
     assert min(td) == pytest.approx(-S.terrain_seat_max_m, abs=S.touchdown_rate_m)
 
 
-@pytest.mark.parametrize("overhang", [-2.5, 0.0, S.loco_overhang_current_a - 0.05])
-def test_on_a_level_or_vertical_pipe_no_landing_is_pressed(overhang: float) -> None:
+@pytest.mark.parametrize("overhang", [(-2.9, -2.5), (0.4, -0.4)])
+def test_on_a_level_or_vertical_pipe_no_landing_is_pressed_and_nothing_folds(
+    overhang: tuple[float, float],
+) -> None:
     out = _run(400, overhang, follow=True)
     assert _first_landing(out, 0) and _first_landing(out, 1)
     assert all(tr["loco.touchdown"] == 0.0 for _, _, tr in out)
-    assert all(s.terrain.seat == 0 for s, _, _ in out)
+    assert all(s.terrain.seat == 0 and s.fold == 0.0 and not s.overhung for s, _, _ in out)
 
 
 def test_the_seat_press_off_leaves_crawling_as_it_was() -> None:
@@ -114,3 +145,39 @@ def test_the_seat_press_off_leaves_crawling_as_it_was() -> None:
         s, cmd, tr = c.step(p0, s, replace(obs(), magnet_on=mag, joint_rad=q))
         mag, q = cmd.magnet_on, cmd.joint_goal_rad.copy()
         assert tr["loco.touchdown"] == 0.0
+
+
+def _fold_step(overhang: tuple[float, float], fold: float, steel: tuple[float, float]) -> c.State:
+    s0 = replace(c.initial_state(P, P.joint_home), overhang=overhang, fold=fold)
+    magnets = (steel[0] > 0.0, steel[1] > 0.0)
+    return c.step(P, s0, obs(steel=steel, magnets=magnets))[0]  # no currents read: the neuron holds
+
+
+@pytest.mark.parametrize("steel", [(0.0, 1.0), (1.0, 0.0)])
+def test_under_an_overhang_the_fold_grows_while_a_foot_swings_up_to_its_limit(
+    steel: tuple[float, float],
+) -> None:
+    grown = _fold_step(OVER, 0.0, steel)
+    assert grown.fold == pytest.approx(S.loco_overhang_fold_rate_m)
+    near = S.loco_overhang_fold_m - S.loco_overhang_fold_rate_m / 2
+    assert _fold_step(OVER, near, steel).fold == pytest.approx(S.loco_overhang_fold_m)
+
+
+def test_in_double_support_the_fold_holds_whatever_the_neurons_read() -> None:
+    assert _fold_step(OVER, 0.02, (1.0, 1.0)).fold == 0.02
+    assert _fold_step((-2.9, -2.5), 0.02, (1.0, 1.0)).fold == 0.02
+
+
+def test_once_no_longer_overhung_the_fold_shrinks_while_a_foot_swings() -> None:
+    assert _fold_step((-2.9, -2.5), 0.05, (0.0, 1.0)).fold == pytest.approx(
+        0.05 - S.loco_overhang_fold_rate_m
+    )
+
+
+def test_the_fold_shortens_the_feet_spacing_the_cpg_asks_for() -> None:
+    s0 = replace(c.initial_state(P, P.joint_home), blend=1.0)
+    plain = c.step(P, s0, obs())[1]
+    folded = c.step(P, replace(s0, fold=0.05), obs())[1]
+    x_plain = fk(*(plain.joint_goal_rad[[1, 2, 4]]), S.link1_m, S.link2_m, S.ankle_m, P.loco.offsets)[0]
+    x_fold = fk(*(folded.joint_goal_rad[[1, 2, 4]]), S.link1_m, S.link2_m, S.ankle_m, P.loco.offsets)[0]
+    assert x_plain - x_fold == pytest.approx(0.05, abs=1e-4)

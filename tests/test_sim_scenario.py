@@ -74,7 +74,7 @@ def test_a_first_pitch_past_vertical_puts_the_robot_under_the_pipe_and_past_180_
     world = make_world("straight-overhang", seed=0)
     assert world.feet_attached() == (True, True)
     feet_z = [float(world.data.body(b).xpos[2]) for b in ("front_foot", "hind_foot")]  # as feet_s_mm
-    axis_z = [math.sin(math.radians(115.0)) * s / 1000.0 for s in world.feet_s_mm()]
+    axis_z = [math.sin(math.radians(135.0)) * s / 1000.0 for s in world.feet_s_mm()]
     assert all(f < a for f, a in zip(feet_z, axis_z, strict=True))  # below the pipe's axis: its underside
     raw = {"segment": [{"length_mm": 1000.0, "pitch_deg": 181.0}], "goal": {"at_mm": 500.0}}
     with pytest.raises(ScenarioError, match=r"segment\[1\]\.pitch_deg: must be within \[-180.0, 180.0\]"):

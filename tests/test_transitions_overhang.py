@@ -1,10 +1,12 @@
 """LoCo under an overhang (issue 5, session 20) through the daemon stack over MuJoCo: `straight-overhang`.
 
-A pipe pitched at 115 degrees: the robot crawls up its underside. Gravity pulls each landed foot off the
-pipe instead of settling it, so the inductive sensor reports steel (within 4 mm) over a sole that does not
-bear on the pipe. The seat press, enabled by the overhang neuron (the stance ankle's current), presses such
-a foot on before the other foot lets go. Without it the robot falls at its first front landing, with it
-it crawls on with a foot attached at every tick (tests/test_controller_overhang.py has the neurons' rules).
+A pipe pitched at 135 degrees: the robot crawls up its underside, as it must after exp1-plus135's bend.
+Gravity pulls each landed foot off the pipe instead of settling it, so the inductive sensor reports steel
+(within 4 mm) over a sole that does not bear on the pipe. The overhang neuron (the stance ankle's current)
+enables the seat press, which presses such a foot on before the other foot lets go, and the fold, which
+crawls 0.1 m tighter so the hind foot alone holds the robot at each front release. Without the seat press
+the robot falls at its first front landing; with both it crawls on with a foot attached at every tick
+(tests/test_controller_overhang.py has the neurons' rules).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def unseated() -> dict[str, Any]:
     return one_trial("straight-overhang", config=cfg)
 
 
-def test_loco_crawls_up_a_25_degree_overhang_with_a_foot_held_at_every_tick(under: dict[str, Any]) -> None:
+def test_loco_crawls_up_a_45_degree_overhang_with_a_foot_held_at_every_tick(under: dict[str, Any]) -> None:
     assert under["success"], under["failure"]
     assert under["distance_mm"] >= 650.0
     assert under["min_attached_feet"] >= 1 and under["no_foot_ticks"] == 0, under["first_no_foot"]

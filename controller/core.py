@@ -361,7 +361,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             terrain = replace(terrain, seat=0)
     elif terrain.seat:
         terrain = replace(terrain, seat=0)
-    seat = terrain.seat if om == 1 else 0
+    seat = terrain.seat
     # Touch-down wait: the CPG does not leave a double-support window until the foot that just landed
     # holds on steel (IND), and the touch-down neuron presses that foot down meanwhile, unless the foot
     # already touches at toe and heel or steps again. Once a foot that had to wait holds, the gait stays
@@ -377,10 +377,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         measured, commanded = _front_poses(s, lp, obs.joint_rad, state.mn)
         terrain, press = _terrain_wait(s, lp, terrain, ir, foot, holds, measured[1] - commanded[1])
         o1, o2 = state.o1, state.o2
-        if press and hind_wait:
-            td = max(-s.touchdown_max_m, td - s.touchdown_rate_m)
-        elif press:
-            td = min(s.touchdown_max_m, td + s.touchdown_rate_m)
+        if press:
+            td = _press(s, td, hind_wait)
     else:
         td = td * s.touchdown_decay
     if seat and (front_holds if seat == 1 else hind_holds):
@@ -388,10 +386,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         bears = (measured[1] - commanded[1]) * (1.0 if seat == 1 else -1.0) >= s.terrain_seat_m
         if bears or abs(state.td) >= s.terrain_seat_max_m:
             terrain = replace(terrain, seat=0)
-        elif seat == 1:
-            td = min(s.touchdown_max_m, state.td + s.touchdown_rate_m)
         else:
-            td = max(-s.touchdown_max_m, state.td - s.touchdown_rate_m)
+            td = _press(s, state.td, seat == 2)
     if terrain.restep == 1:
         # A new step starts without the press: the pipe stopped the foot where it touched, so pressing on
         # while it is carried forward would drag it, magnet on, and lever the other foot off (seen, +10 deg).
@@ -404,7 +400,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # Overhang fold: under an overhang LoCo crawls folded tighter, the CPG's spacing less `fold`. Each front
     # release puts the hind foot alone under the whole robot, and under a 45 deg overhang that load peaked
     # at the magnet's hold (M1 3.1 A, 2.2 A held): 3/10 at 135 deg, the rest peeled at the first release;
-    # 0.1 m tighter, the front foot lets go 0.18 m from the hind, and 30/30 (seeds 0-2) crawled on. The fold
+    # 0.1 m tighter, the front foot lets go 0.18 m from the hind, and 20/20 (seeds 0-1) crawled on. The fold
     # moves toward its target (overhung or not) only while a foot swings (in double support the chain is
     # closed between the two seated feet), at loco_overhang_fold_rate_m per tick.
     fold = state.fold
@@ -783,6 +779,13 @@ def stretch_m(s: ControllerSettings, theta_rad: float) -> tuple[float, float]:
         s.terrain_dx_max_m + f * (s.terrain_dx_max_steep_m - s.terrain_dx_max_m),
         s.terrain_spacing_max_m + f * (s.terrain_spacing_max_steep_m - s.terrain_spacing_max_m),
     )
+
+
+def _press(s: ControllerSettings, td: float, hind: bool) -> float:
+    """One tick of the touch-down neuron's press, within touchdown_max_m: + the front foot, - the hind (m)."""
+    if hind:
+        return max(-s.touchdown_max_m, td - s.touchdown_rate_m)
+    return min(s.touchdown_max_m, td + s.touchdown_rate_m)
 
 
 def _clip(x: float, lim: float) -> float:

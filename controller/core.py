@@ -168,6 +168,12 @@ _NO_RELIEF = (0.0,) * 6
 _RELIEF_JOINTS = (1, 2, 4)  # the pitch joints (XM540) that close the chain between the two seated feet
 
 
+def _yield_rad(current_a: float, bound_a: float, rate_rad: float) -> float:
+    """A joint that yields to its load: one step of rate_rad against its present current while that exceeds
+    bound_a, else 0 (LoCo's current relief and a SISN state's comply joints)."""
+    return -math.copysign(rate_rad, current_a) if abs(current_a) > bound_a else 0.0
+
+
 def _relief(
     prev: tuple[float, ...], current_a: FloatArray | None, both_hold: bool, s: ControllerSettings
 ) -> tuple[float, ...]:
@@ -180,8 +186,8 @@ def _relief(
     cur = current_a.tolist() if current_a is not None else None
     for j in _RELIEF_JOINTS:
         if both_hold and cur is not None:
-            if abs(cur[j]) > s.loco_relief_current_a:
-                step_rad = -s.loco_relief_rate_rad if cur[j] > 0.0 else s.loco_relief_rate_rad
+            step_rad = _yield_rad(cur[j], s.loco_relief_current_a, s.loco_relief_rate_rad)
+            if step_rad:
                 out[j] = _clip(out[j] + step_rad, s.loco_relief_max_rad)
         else:
             out[j] *= s.loco_relief_decay
@@ -533,8 +539,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             cur = obs.current_a
             au_prev = au_prev.copy()
             for j in np.flatnonzero(yields).tolist():
-                if abs(cur[j]) > s.sisn_comply_current_a:
-                    au_prev[0, ap.au3_motor.start + j] -= math.copysign(s.sisn_comply_rate_rad, cur[j])
+                au_prev[0, ap.au3_motor.start + j] += _yield_rad(
+                    float(cur[j]), s.sisn_comply_current_a, s.sisn_comply_rate_rad
+                )
     w_in, w_rs = params.aun_w_in[sel], params.aun_w_rs[sel]
     if branch:  # the running SISN's sensed [branch] keyframes
         w_in, w_rs = ap.w_in_branch[variant], ap.w_rs_branch[variant]

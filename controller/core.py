@@ -90,6 +90,9 @@ class State:
     overhang: tuple[float, float] = (0.0, 0.0)  # overhang neurons (A): M1 hind foot alone, M4 front alone
     overhung: bool = False  # latched from the overhang neurons: LoCo presses landings on and crawls folded
     fold: float = 0.0  # LoCo's overhang fold: what it takes off the CPG's feet spacing (m)
+    clear_mm: float = (
+        0.0  # the swinging foot's nearer toe/heel IR, low-passed over the swing (0 in double support)
+    )
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -336,7 +339,19 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # loads drop: 105 deg reads +0.95 / -0.04).
     ovh_hind, ovh_front = state.overhang
     single = f0 != h0 and (hind_holds if h0 else front_holds)  # an IND flicker, magnets on, is no swing
-    if om == 1 and not leaving and obs.current_a is not None and single:
+    # ... and only in mid-swing with the free foot clear of the pipe: the nearer of its toe and heel IRs,
+    # low-passed over the swing (terrain_ir_lp_gain, from 0 at each lift-off; a dropout holds it). On a
+    # gentle concave corner crawled as a straight pipe the swinging foot skimmed the rising pipe (its
+    # nearer IR 8 mm at the median, 14-16 under an overhang), and the stance ankle read like an overhang
+    # (+5 deg: M1 +2.6 A, M4 +1.9 A; LoCo folded there).
+    clear_mm = 0.0
+    if single:
+        near = min(ir[3], ir[4]) if h0 else min(ir[5], ir[6])
+        clear_mm = (
+            state.clear_mm + s.terrain_ir_lp_gain * (near - state.clear_mm) if near > 0.0 else state.clear_mm
+        )
+    mid_swing = abs(o2 / lp.cpg_amp) >= s.loco_overhang_swing_min and clear_mm >= s.loco_overhang_clear_mm
+    if om == 1 and not leaving and obs.current_a is not None and single and mid_swing:
         g = s.loco_overhang_gain
         if h0:
             ovh_hind += g * (float(obs.current_a[1]) - ovh_hind)
@@ -614,6 +629,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 relief[4],
                 ovh_hind,
                 ovh_front,
+                clear_mm,
                 1.0 if overhung else 0.0,
                 fold,
             ],
@@ -661,6 +677,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         overhang=(ovh_hind, ovh_front),
         overhung=overhung,
         fold=fold,
+        clear_mm=clear_mm,
         front_wait=landing_wait,
     )
     return new, Command(joint_goal_rad=q.copy(), magnet_on=em), Trace(params.trace_names, values)

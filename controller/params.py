@@ -783,6 +783,7 @@ def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names += ["loco.terrain.dz_m", "loco.terrain.pitch_rad"]
     names += ["loco.relief.M1_rad", "loco.relief.M2_rad", "loco.relief.M4_rad"]
     names += ["loco.overhang.hind_a", "loco.overhang.front_a"]  # overhang neurons: M1 / M4 in single support
+    names += ["loco.overhang.clear_mm"]  # the swinging foot's nearer toe/heel IR, low-passed over the swing
     names += ["loco.overhung"]  # latched from them: seat press and fold on (1) or off (0)
     names += ["loco.fold_m"]  # the overhang fold: what LoCo takes off the CPG's spacing under an overhang
     names += [f"ipn.n{j}" for j in range(N_IPN)]

@@ -347,12 +347,30 @@ class ControllerSettings:
         ),
     )
     loco_overhang_gain: float = field(
-        default=0.05,
+        default=0.1,
         metadata=_m(
             "low-pass gain of the overhang neurons on the stance ankle's current (M1 while only the hind "
             "foot holds, M4 while only the front does)",
             min=0.0,
             max=1.0,
+        ),
+    )
+    loco_overhang_swing_min: float = field(
+        default=0.6,
+        metadata=_m(
+            "the overhang neurons read only while the normalised CPG output is at least this far from 0 (the "
+            "middle of a swing)",
+            min=0.0,
+            max=1.0,
+        ),
+    )
+    loco_overhang_clear_mm: float = field(
+        default=10.0,
+        metadata=_m(
+            "... and while the swinging foot's nearer toe/heel IR, low-passed, reads at least this (clear)",
+            "mm",
+            min=0.0,
+            max=100.0,
         ),
     )
     loco_overhang_m1_on_a: float = field(

@@ -1,14 +1,14 @@
 """LoCo under an overhang (issue 5, session 20): the overhang neurons, the seat press and the fold (core.py).
 
-Two overhang neurons low-pass the stance ankle's present current while LoCo holds by one foot: M1's while
-only the hind foot holds, M4's while only the front does (level pipe about -2.9 / -2.5 A, vertical +0.4 /
--0.4, 45 deg overhang +2.3 / +1.6, measured in the simulated world, README). LoCo is overhung (latched) once
-either reads above its on bound, and stays so until both read below their off bounds. Overhung, a foot that
-lands (its magnet comes on) and holds is pressed on by the touch-down neuron until its measured height stays
-terrain_seat_m off the command, and the other foot waits for that; and the fold grows, in single support,
-toward loco_overhang_fold_m taken off the CPG's spacing. The plants here: `run` reads the joints at home
-whatever is commanded (the pipe stops the landed foot at once), `run_following` reads them where the last
-command put them (nothing stops it: free air).
+Two overhang neurons low-pass the stance ankle's present current while LoCo holds by one foot, in mid-swing
+with the free foot clear of the pipe: M1's while only the hind foot holds, M4's while only the front does
+(level pipe about -2.9 / -2.5 A, vertical +0.4 / -0.4, 45 deg overhang +2.3 / +1.6, measured in the simulated
+world, README). LoCo is overhung (latched) once either reads above its on bound, and stays so until both read
+below their off bounds. Overhung, a foot that lands (its magnet comes on) and holds is pressed on by the
+touch-down neuron until its measured height stays terrain_seat_m off the command, and the other foot waits for
+that; and the fold grows, in single support, toward loco_overhang_fold_m taken off the CPG's spacing. The
+plants here: `run` reads the joints at home whatever is commanded (the pipe stops the landed foot at once),
+`run_following` reads them where the last command put them (nothing stops it: free air).
 """
 
 from __future__ import annotations
@@ -55,13 +55,54 @@ def _first_landing(out: list[tuple[c.State, c.Command, c.Trace]], foot: int) -> 
     raise AssertionError("no landing")
 
 
-@pytest.mark.parametrize(("hind", "front", "k"), [(1.0, 0.0, 0), (0.0, 1.0, 1)])
-def test_each_overhang_neuron_low_passes_its_stance_ankle_current_in_its_own_single_support(
-    hind: float, front: float, k: int
-) -> None:
+CLEAR_MM = 20.0  # the swinging foot's toe and heel IRs, well clear of the pipe
+
+
+def _mid_swing(k: int, clear_mm: float = CLEAR_MM) -> c.State:
+    """At home, the CPG in the middle of the swing of the foot that k's neuron does not stand on (k = 0: the
+    hind neuron, the front foot swings), its clearance filter settled at clear_mm."""
     s0 = c.initial_state(P, P.joint_home)
+    o2 = P.loco.cpg_amp * (
+        0.9 if k == 0 else -0.9
+    )  # front swings while o2n > overlap, the hind below -overlap
+    return replace(s0, o1=0.0, o2=o2, clear_mm=clear_mm)
+
+
+def _swing_obs(k: int, amps: np.ndarray, free_ir_mm: float = CLEAR_MM) -> c.Obs:
+    """Single support on the stance foot of neuron k, the free foot's toe and heel IRs at free_ir_mm."""
+    ir = [0.0, 0.0, 28.0, 4.0, 4.0, 4.0, 4.0]
+    if k == 0:
+        ir[3] = ir[4] = free_ir_mm
+    else:
+        ir[5] = ir[6] = free_ir_mm
+    hind = 1.0 if k == 0 else 0.0
+    o = obs(ir=tuple(ir), steel=(1.0 - hind, hind), magnets=(hind == 0.0, hind == 1.0))
+    return replace(o, current_a=amps)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_the_overhang_neurons_read_only_in_mid_swing_with_the_free_foot_clear(k: int) -> None:
+    amps = _amps(m1=2.0, m4=2.0)
+    assert c.step(P, _mid_swing(k), _swing_obs(k, amps))[0].overhang[k] > 0.0
+    early = replace(_mid_swing(k), o1=P.loco.cpg_amp, o2=0.0)  # the CPG at the start of the window
+    assert c.step(P, early, _swing_obs(k, amps))[0].overhang[k] == 0.0
+    skimming = _mid_swing(k, clear_mm=S.loco_overhang_clear_mm - 2.0)
+    assert c.step(P, skimming, _swing_obs(k, amps, free_ir_mm=6.0))[0].overhang[k] == 0.0
+
+
+def test_the_clearance_filter_low_passes_the_free_foot_over_a_swing_and_restarts_in_double_support() -> None:
+    s1 = c.step(P, _mid_swing(0, clear_mm=10.0), _swing_obs(0, _amps(), free_ir_mm=20.0))[0]
+    assert s1.clear_mm == pytest.approx(10.0 + S.terrain_ir_lp_gain * 10.0)
+    dropout = c.step(P, _mid_swing(0, clear_mm=10.0), _swing_obs(0, _amps(), free_ir_mm=0.0))[0]
+    assert dropout.clear_mm == 10.0
+    assert c.step(P, _mid_swing(0, clear_mm=10.0), obs())[0].clear_mm == 0.0  # both feet hold
+
+
+@pytest.mark.parametrize("k", [0, 1])  # 0: the hind neuron (the hind foot holds alone), 1: the front one
+def test_each_overhang_neuron_low_passes_its_stance_ankle_current_in_its_own_single_support(k: int) -> None:
+    s0 = _mid_swing(k)
     amps = _amps(m1=2.0, m4=-3.0)
-    o = replace(obs(steel=(front, hind), magnets=(front > 0.0, hind > 0.0)), current_a=amps)
+    o = _swing_obs(k, amps)
     s1, _, tr = c.step(P, s0, o)
     reading = float(amps[1] if k == 0 else amps[4])
     want = S.loco_overhang_gain * reading

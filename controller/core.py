@@ -171,6 +171,25 @@ _NO_RELIEF = (0.0,) * 6
 _RELIEF_JOINTS = (1, 2, 4)  # the pitch joints (XM540) that close the chain between the two seated feet
 
 
+def _seated_holds(
+    obs: Obs, bend_max_deg: float, when: NDArray[np.float64], s: ControllerSettings, lp: LoCoParams
+) -> bool:
+    """A seated branch's conditions on the tick its state turns on (params.AUNParams.branches): the bend the
+    soles span by FK of the measured joints at most bend_max_deg, and each joint's present current and
+    position within `when` (rows: current max A, position min rad, position max rad). A current condition
+    does not hold without a current reading."""
+    q = obs.joint_rad
+    if bend_max_deg < math.inf:
+        m1, m2, m4 = (float(q[k]) for k in (1, 2, 4))
+        if math.degrees(fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[2]) > bend_max_deg:
+            return False
+    cur = obs.current_a
+    if np.isfinite(when[0]).any() and (cur is None or (np.asarray(cur, dtype=np.float64) > when[0]).any()):
+        return False
+    qa = np.asarray(q, dtype=np.float64)
+    return bool((qa >= when[1]).all() and (qa <= when[2]).all())
+
+
 def _yield_rad(current_a: float, bound_a: float, rate_rad: float) -> float:
     """A joint that yields to its load: one step of rate_rad against its present current while that exceeds
     bound_a, else 0 (LoCo's current relief and a SISN state's comply joints)."""
@@ -293,7 +312,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 break
         conds = params.aun.branches[run]
         branch = 0
-        for i, (mx, bmin, _, at, _, wait_min, roll_min) in enumerate(conds):
+        for i, (mx, bmin, _, at, _, wait_min, roll_min, _) in enumerate(conds):
             sensed = l1 - l0 <= mx and bend >= bmin and state.front_wait >= wait_min
             sensed = sensed and state.roll >= roll_min
             if at < 0 and sensed:  # a seated branch (at >= 0) is chosen below
@@ -357,7 +376,13 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             ovh_hind += g * (float(obs.current_a[1]) - ovh_hind)
         else:
             ovh_front += g * (float(obs.current_a[4]) - ovh_front)
-    if ovh_hind > s.loco_overhang_m1_on_a or ovh_front > s.loco_overhang_m4_on_a:
+    if leaving and state.branch and params.aun.branch_overhung[run_prev][state.branch - 1]:
+        # DEV 8c: a SISN branch that ends under an overhang (sisn4.toml hands_back_overhung) hands LoCo back
+        # overhung and folded: the neurons start at their on bounds (they read only in mid-swing, so the
+        # first steps, unfolded, would come before them), and the landed feet already stand folded.
+        ovh_hind, ovh_front = s.loco_overhang_m1_on_a, s.loco_overhang_m4_on_a
+        overhung = True
+    elif ovh_hind > s.loco_overhang_m1_on_a or ovh_front > s.loco_overhang_m4_on_a:
         overhung = True
     elif ovh_hind < s.loco_overhang_m1_off_a and ovh_front < s.loco_overhang_m4_off_a:
         overhung = False
@@ -424,7 +449,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # 0.1 m tighter, the front foot lets go 0.18 m from the hind, and 20/20 (seeds 0-1) crawled on. The fold
     # moves toward its target (overhung or not) only while a foot swings (in double support the chain is
     # closed between the two seated feet), at loco_overhang_fold_rate_m per tick.
-    fold = state.fold
+    fold = s.loco_overhang_fold_m if leaving and overhung else state.fold
     if om == 1 and single:
         goal = s.loco_overhang_fold_m if overhung else 0.0
         fold += _clip(goal - fold, s.loco_overhang_fold_rate_m)
@@ -508,24 +533,32 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     au_prev = state.au
     busy = 1.0 if au_prev[:, ap.au2_motor].any() else 0.0
     s_prev = state.sisn_s
-    trig = src[sp.trig_idx]
+    # DEV 8c: branch_only states run only under a branch that runs them; otherwise the bypass ring links
+    # around them (sisn4.toml s16..s30: the overhang branch's unroll, nothing on a vertical pipe).
+    full_ring = bool(branch) and run >= 0 and params.aun.branch_runs[run][branch - 1]
+    trig_idx, prev_idx, next_idx = (
+        (sp.trig_idx, sp.prev_idx, sp.next_idx)
+        if full_ring
+        else (sp.bypass_trig_idx, sp.bypass_prev_idx, sp.bypass_next_idx)
+    )
+    trig = src[trig_idx]
     if busy:  # presynaptic inhibition of the internal trigger synapses while a reflex still drives
         trig = trig * sp.not_wait
-    a = sp.lam * trig + sp.beta * s_prev[sp.prev_idx] + sp.gamma * s_prev - sp.zeta
-    s_new = ((a - sp.eta * (a[sp.next_idx] > 0.0)) > 0.0).astype(np.float64)
+    a = sp.lam * trig + sp.beta * s_prev[prev_idx] + sp.gamma * s_prev - sp.zeta
+    if not full_ring:
+        a = a - sp.branch_only * (sp.lam + sp.beta + sp.gamma)  # kept off
+    s_new = ((a - sp.eta * (a[next_idx] > 0.0)) > 0.0).astype(np.float64)
     o_new = state.sisn_o + sp.alpha * (s_new - state.sisn_o)
 
     # A seated branch (sisnK.toml [[branch]] with at_state) is chosen on the tick its state turns on, from the
     # pitch between the soles the measured joints give: the bend the two seated feet span (SISN2's vertical
     # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
-    # lands).
+    # lands), and/or from the servos' present currents and positions (SISN4: the load on M2 at the rolled
+    # seat tells an overhang from a vertical pipe, and M3 which way the front link was rolled).
     if om != 1:
-        for i, (_, _, _, at, bend_max, _, _) in enumerate(params.aun.branches[run]):
-            if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5:
-                m1, m2, m4 = (float(obs.joint_rad[k]) for k in (1, 2, 4))
-                pitch = fk(m1, m2, m4, s.link1_m, s.link2_m, s.ankle_m, lp.offsets)[2]
-                if math.degrees(pitch) <= bend_max:
-                    branch = i + 1
+        for i, (_, _, _, at, bend_max, _, _, when) in enumerate(params.aun.branches[run]):
+            if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5 and _seated_holds(obs, bend_max, when, s, lp):
+                branch = i + 1
     # ---------------------------------------------------------------- AUN
     sel = run if om >= 2 else N_SISN
     # The running SISN's sensed branch (its W_D / W_E^rs variant and adopt flags), if any.
@@ -567,7 +600,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     if sel < N_SISN:  # the running SISN's reflex bands (sisnK.toml reflex_modes)
         bias = bias + ap.reflex_bias[sel]
     gain = params.aun_gain_base.copy()
-    gain[ap.au3_motor] = w_rs @ au_prev[0, :18]
+    gain[ap.au3_motor] = w_rs @ au_prev[0, : w_rs.shape[1]]
     mn_prev = state.mn.tolist()
     fbv = np.array([0.0, raw[3], raw[4], raw[5], raw[6], *mn_prev, 0.0 if om == 1 else 1.0])
     au_new = au_update(

@@ -47,9 +47,9 @@ IPN_INPUTS: tuple[str, ...] = (
     "dir4",
 )
 N_IPN = 6
-SISN_NEURONS: tuple[int, ...] = (30, 28, 32, 24, 50)  # paper III-C2; SISN4 is DEV 8 (sisn4.toml), not in it
+SISN_NEURONS: tuple[int, ...] = (30, 28, 32, 24, 66)  # paper III-C2; SISN4 is DEV 8 (sisn4.toml), not in it
 N_PAPER_SISN = 4  # SISN0..3 are the paper's
-AU_LAYER_SIZES: tuple[int, ...] = (18, 18, 8, 8, 8)  # paper III-C3
+PAPER_ACTIONS = 18  # AU0 / AU1 units in the paper (III-C3: layers of 18, 18, 8, 8, 8)
 # Feedback slots the AU inputs fb0/fb1 index (built per tick in core.py in this order).
 FB_SLOTS: tuple[str, ...] = ("zero", "ir3", "ir4", "ir5", "ir6", *(f"mn.{j}" for j in JOINTS), "enable")
 N_SISN = len(SISN_NEURONS)  # sisn0.toml .. sisn4.toml
@@ -80,6 +80,14 @@ class SISNParams:
     alpha: FloatArray
     prev_idx: IntArray
     next_idx: IntArray
+    # DEV 8c: states marked branch_only (sisn4.toml s16..s30) run only while a branch with
+    # runs_branch_only_states runs; otherwise the chain passes over them: the bypass ring links the state
+    # before each run of them to the state after it (trigger, forward excitation and inhibition), and
+    # branch_only keeps them off.
+    branch_only: FloatArray
+    bypass_trig_idx: IntArray
+    bypass_prev_idx: IntArray
+    bypass_next_idx: IntArray
     idle_idx: tuple[int, ...]  # flat index of each SISN's idle (last) state
     release_idx: tuple[tuple[int, int], ...]  # flat indices of each SISN's last two states (OM reset)
     owner: IntArray  # SISN of each flat state
@@ -94,13 +102,15 @@ class SISNParams:
 
 @dataclass(frozen=True)
 class AUNParams:
-    units: AUParams  # all 60 units, layers concatenated (18, 18, 8, 8, 8)
+    units: AUParams  # every unit, layers concatenated (layer_sizes: 18, 18, 8, 8, 8 in the paper)
     layer_start: tuple[int, ...]
     action_names: tuple[str, ...]
     fb0_idx: IntArray  # into FB_SLOTS
     fb1_idx: IntArray
-    w_in: FloatArray  # (N_SISN_SEL, 120, 57 + 120): rows 0..59 = ai of every unit, 60..119 = AU2 enable
-    w_rs: FloatArray  # (N_SISN_SEL, 6, 18): W_E^rs, rad/tick per AU0 action and joint
+    w_in: (
+        FloatArray  # (N_SISN_SEL, 2u, states + 2u), u units: rows 0..u-1 = ai of every unit, u.. = AU2 enable
+    )
+    w_rs: FloatArray  # (N_SISN_SEL, 6, actions): W_E^rs, rad/tick per AU0 action and joint
     en_inhibit: float
     au2_motor: slice  # flat unit indices of AU2 M0..M5
     au3_motor: slice
@@ -109,20 +119,29 @@ class AUNParams:
     modes: dict[str, AUMode]
     # Optional sensed branches of a SISN (sisnK.toml [branch], or [[branch]] for several): branches[k] lists
     # (ir1_minus_ir0_max_mm, bend_min_deg, variant, at_state, seated_bend_max_deg, front_wait_min_ticks,
-    # roll_min_rad) in the file's order; SISN k runs with the W_D / W_E^rs variant w_in_branch[variant] /
-    # w_rs_branch[variant] of the first whose conditions hold on the tick MoSe enables it (filtered IR1 - IR0
-    # at most the bound, bend-angle neuron at least the minimum, the front foot's present landing waited at
-    # least that many ticks for IND0 steel: State.front_wait, the SPN's filtered roll at least roll_min_rad),
-    # else with its own tables. A seated branch (at_state >= 0, the
-    # flat index of a state neuron; -1 for the others) is not chosen then but on the tick that state turns on,
-    # when the pitch between the soles the measured joints give (loco.fk, deg: the bend two seated feet span)
-    # is at most seated_bend_max_deg.
-    branches: tuple[tuple[tuple[float, float, int, int, float, int, float], ...], ...] = ((),) * N_SISN
+    # roll_min_rad, seated joint bounds (3, 6)) in the file's order; SISN k runs with the W_D / W_E^rs
+    # variant w_in_branch[variant] / w_rs_branch[variant] of the first whose conditions hold on the tick
+    # MoSe enables it (filtered IR1 - IR0 at most the bound, bend-angle neuron at least the minimum, the
+    # front foot's present landing waited at least that many ticks for IND0 steel: State.front_wait, the
+    # SPN's filtered roll at least roll_min_rad), else with its own tables. A seated branch (at_state >= 0,
+    # the flat index of a state neuron; -1 for the others) is not chosen then but on the tick that state
+    # turns on, when the pitch between the soles the measured joints give (loco.fk, deg: the bend two
+    # seated feet span) is at most seated_bend_max_deg (inf: not asked), and each joint's present current
+    # and position lie within the last entry's rows (current_max_a, joint_min_rad, joint_max_rad; +-inf:
+    # not asked).
+    branches: tuple[tuple[tuple[float, float, int, int, float, int, float, FloatArray], ...], ...] = (
+        (),
+    ) * N_SISN
+    # Per SISN and branch: hands_back_overhung (DEV 8c): when MoSe releases the SISN with that branch running,
+    # LoCo starts overhung and folded (the branch has put the robot under an overhang; core.py).
+    branch_overhung: tuple[tuple[bool, ...], ...] = ((),) * N_SISN
+    # ... and runs_branch_only_states (DEV 8c): the SISN's branch_only states run (SISNParams.branch_only).
+    branch_runs: tuple[tuple[bool, ...], ...] = ((),) * N_SISN
     # Per branch variant: the SISN's adopt flags (SISNParams.adopt) plus the states the branch's adopt_pose
     # list names, so a branch may drop a press's preload where its own keyframes need it.
     adopt_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     w_in_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 0)))
-    w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, 18)))
+    w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, PAPER_ACTIONS)))
     # Per SISN (sel, as w_in): added to the units' bias while it runs (sisnK.toml reflex_modes: an
     # exteroceptive unit's band ae in that SISN); zeros for LoCo and where no SISN names one.
     reflex_bias: FloatArray = field(default_factory=lambda: np.zeros((N_SISN_SEL, 0)))
@@ -360,6 +379,10 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         raise f.err("constants.alpha", f"must be within (0, 1], got {cv['alpha']}")
     n_states = sum(n // 2 for n in SISN_NEURONS)
     trig, lam, wait, alpha, prev, nxt, owner, adopt = [], [], [], [], [], [], [], []
+    bonly: list[float] = []
+    b_trig: list[int] = []
+    b_prev: list[int] = []
+    b_next: list[int] = []
     comply: list[list[float]] = []
     offsets, counts, idle, release, snames, acts = [], [], [], [], [], []
     oms: list[int] = []
@@ -402,7 +425,18 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             path = key
             s = f.table(f.get(t, key, ""), path)
             f.no_extra(
-                s, ("does", "trigger", "actions", "alpha", "wait_for_motion", "adopt_pose", "comply"), path
+                s,
+                (
+                    "does",
+                    "trigger",
+                    "actions",
+                    "alpha",
+                    "wait_for_motion",
+                    "adopt_pose",
+                    "comply",
+                    "branch_only",
+                ),
+                path,
             )
             does = str(f.get(s, "does", path))
             tr = f.get(s, "trigger", path)
@@ -438,6 +472,14 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
                     f"{path}.comply", f"must be a list of joint names out of {list(JOINTS)}, got {yl!r}"
                 )
             comply.append([1.0 if j in yl else 0.0 for j in JOINTS])
+            bo = s.get("branch_only", False)
+            if not isinstance(bo, bool):
+                raise f.err(f"{path}.branch_only", f"must be true or false, got {bo!r}")
+            if bo and (tr != "internal" or i >= m - 2):
+                raise f.err(
+                    f"{path}.branch_only", "only an internally triggered state before the reset may be"
+                )
+            bonly.append(1.0 if bo else 0.0)
             alpha.append(f.num(s.get("alpha", cv["alpha"]), f"{path}.alpha", 1e-4, 1.0))
             al = f.get(s, "actions", path)
             if not isinstance(al, list):
@@ -454,6 +496,24 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             nxt.append(base + (i + 1) % m)
             owner.append(k)
             snames.append(f"{n}.{key}: {does}")
+        # The bypass ring: each run of branch_only states is bridged from the state before it to the next.
+        for i in range(m):
+            g = base + i
+            b_trig.append(trig[g])
+            b_prev.append(prev[g])
+            b_next.append(nxt[g])
+        for i in range(1, m):
+            g = base + i
+            if bonly[g] or not bonly[g - 1]:
+                continue
+            first = i - 1
+            while bonly[base + first]:
+                first -= 1
+            before = base + first  # the last state that runs before this run of branch_only states
+            b_prev[g] = before
+            b_next[before] = g
+            if trig[g] == g - 1:  # internal: triggered by the previous state's output neuron
+                b_trig[g] = before
         idle.append(base + m - 1)
         release.append((base + m - 2, base + m - 1))
         base += m
@@ -473,6 +533,10 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
         alpha=np.array(alpha),
         prev_idx=np.array(prev, dtype=np.intp),
         next_idx=np.array(nxt, dtype=np.intp),
+        branch_only=np.array(bonly),
+        bypass_trig_idx=np.array(b_trig, dtype=np.intp),
+        bypass_prev_idx=np.array(b_prev, dtype=np.intp),
+        bypass_next_idx=np.array(b_next, dtype=np.intp),
         idle_idx=tuple(idle),
         release_idx=tuple(release),
         owner=np.array(owner, dtype=np.intp),
@@ -487,11 +551,17 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
 
 
 def _aun_actions(f: _File) -> tuple[str, ...]:
+    """AU0's primitive actions: the paper's 18, then any DEV additions (aun.toml [au0] says why)."""
     au0 = f.table(f.get(f.data, "au0", ""), "au0")
     units = f.get(au0, "units", "au0")
-    if not isinstance(units, list) or len(units) != AU_LAYER_SIZES[0] or len(set(units)) != len(units):
-        raise f.err("au0.units", f"must be {AU_LAYER_SIZES[0]} distinct action names")
+    if not isinstance(units, list) or len(units) < PAPER_ACTIONS or len(set(units)) != len(units):
+        raise f.err("au0.units", f"must be at least the paper's {PAPER_ACTIONS} distinct action names")
     return tuple(str(u) for u in units)
+
+
+def layer_sizes(n_actions: int) -> tuple[int, ...]:
+    """AU0..AU4 sizes: one AU0 and one AU1 unit per primitive action, then 8, 8, 8 (paper III-C3)."""
+    return (n_actions, n_actions, 8, 8, 8)
 
 
 def _aun(
@@ -537,11 +607,13 @@ def _aun(
     f.no_extra(f.table(f.get(f.data, "au3", ""), "au3"), ("motor_mode", "em_mode", "W_E"), "au3")
     f.no_extra(f.table(f.get(f.data, "au4", ""), "au4"), ("mode", "W_F"), "au4")
 
-    # Layer layout: AU0 0..17, AU1 18..35, AU2 36..43, AU3 44..51, AU4 52..59.
-    starts = tuple(int(x) for x in np.cumsum((0, *AU_LAYER_SIZES[:-1])))
+    # Layer layout (the paper's 18 actions): AU0 0..17, AU1 18..35, AU2 36..43, AU3 44..51, AU4 52..59.
+    na = len(actions)
+    sizes = layer_sizes(na)
+    starts = tuple(int(x) for x in np.cumsum((0, *sizes[:-1])))
     s0, s1, s2, s3, s4 = starts
-    n_units = sum(AU_LAYER_SIZES)
-    unit_modes: list[AUMode] = [mode("au0", "mode")] * 18 + [mode("au1", "mode")] * 18
+    n_units = sum(sizes)
+    unit_modes: list[AUMode] = [mode("au0", "mode")] * na + [mode("au1", "mode")] * na
     unit_modes += reflex + [modes["forward"]] * 2
     unit_modes += [mode("au3", "motor_mode")] * 6 + [mode("au3", "em_mode")] * 2
     unit_modes += [mode("au4", "mode")] * 8
@@ -571,7 +643,7 @@ def _aun(
     for st, act_idx in enumerate(sisn.actions):  # W_B
         for ai in act_idx:
             base[s0 + ai, st] = 1.0
-    for j in range(18):  # W_C = identity from au0+
+    for j in range(na):  # W_C = identity from au0+
         base[s1 + j, pos0 + s0 + j] = 1.0
     for k in range(8):  # W_E: au2+ -> +1, au2- -> -1 (motors); W_F identity from au3+
         base[s3 + k, pos0 + s2 + k] = 1.0
@@ -590,8 +662,12 @@ def _aun(
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks,
     # roll min rad)
-    branch_cond: list[list[tuple[float, float, int, float, int, float]]] = [[] for _ in range(N_SISN)]
+    branch_cond: list[list[tuple[float, float, int, float, int, float, FloatArray]]] = [
+        [] for _ in range(N_SISN)
+    ]
     branch_where: list[list[str]] = [[] for _ in range(N_SISN)]  # "branch" or "branch[i]", for messages
+    branch_overhung: list[list[bool]] = [[] for _ in range(N_SISN)]  # hands_back_overhung per branch
+    branch_runs: list[list[bool]] = [[] for _ in range(N_SISN)]  # runs_branch_only_states per branch
     adopt_branch: list[FloatArray] = []  # per branch variant, in variant order
     # Per SISN: an exteroceptive unit may run another mode while that SISN runs (sisnK.toml reflex_modes), as
     # an offset on the unit's bias; so the mode may differ from the unit's own only in beta (the band ae).
@@ -621,16 +697,22 @@ def _aun(
             at = f"branch[{bi}]" if listed else "branch"
             br = sf.table(item, at)
             sensed_keys = ("ir1_minus_ir0_max_mm", "bend_min_deg", "front_wait_min_ticks", "roll_min_rad")
-            keys = ("doc", *sensed_keys, "at_state", "seated_bend_max_deg")
-            sf.no_extra(br, (*keys, "adopt_pose", "W_D", "W_E_rs"), at)
+            seated_keys = ("seated_bend_max_deg", "current_max_a", "joint_min_rad", "joint_max_rad")
+            keys = ("doc", *sensed_keys, "at_state", *seated_keys)
+            sf.no_extra(
+                br,
+                (*keys, "adopt_pose", "hands_back_overhung", "runs_branch_only_states", "W_D", "W_E_rs"),
+                at,
+            )
             sensed = any(k in br for k in sensed_keys)
-            seated = "at_state" in br or "seated_bend_max_deg" in br
+            seated = "at_state" in br or any(k in br for k in seated_keys)
             if sensed == seated:
                 raise sf.err(
                     at,
                     "needs its condition, one kind: ir1_minus_ir0_max_mm, bend_min_deg,"
                     " front_wait_min_ticks and/or roll_min_rad (chosen when MoSe enables the SISN), or"
-                    " at_state with seated_bend_max_deg (when that state starts)",
+                    " at_state with seated_bend_max_deg, current_max_a, joint_min_rad and/or joint_max_rad"
+                    " (when that state starts)",
                 )
             key = f"{at}.ir1_minus_ir0_max_mm"
             mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
@@ -641,17 +723,44 @@ def _aun(
             roll_min = -math.inf
             if "roll_min_rad" in br:
                 roll_min = sf.num(br["roll_min_rad"], f"{at}.roll_min_rad", -0.5, 0.5)
-            at_idx, smax = -1, 0.0
+            at_idx, smax = -1, math.inf
+            when = np.array([[math.inf] * 6, [-math.inf] * 6, [math.inf] * 6])  # current max, joint min, max
             if seated:
-                if "at_state" not in br or "seated_bend_max_deg" not in br:
-                    raise sf.err(at, "a seated branch needs both at_state and seated_bend_max_deg")
+                if "at_state" not in br or not any(k in br for k in seated_keys):
+                    raise sf.err(
+                        at,
+                        "a seated branch needs at_state and one of seated_bend_max_deg, current_max_a,"
+                        " joint_min_rad, joint_max_rad",
+                    )
                 st = br["at_state"]
                 found = _state_index(sisn, kk, st) if isinstance(st, str) else None
                 if found is None:
                     raise sf.err(f"{at}.at_state", f"no state {st!r} in this SISN (a name like 's18')")
                 at_idx = found
-                smax = sf.num(br["seated_bend_max_deg"], f"{at}.seated_bend_max_deg", -180.0, 180.0)
-            branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min))
+                if "seated_bend_max_deg" in br:
+                    smax = sf.num(br["seated_bend_max_deg"], f"{at}.seated_bend_max_deg", -180.0, 180.0)
+                for row, (name, lo, hi) in enumerate(
+                    (
+                        ("current_max_a", -10.0, 10.0),
+                        ("joint_min_rad", -3.2, 3.2),
+                        ("joint_max_rad", -3.2, 3.2),
+                    )
+                ):
+                    for jn, v in sf.table(br.get(name, {}), f"{at}.{name}").items():
+                        if jn not in JOINTS:
+                            raise sf.err(
+                                f"{at}.{name}.{jn}", f"unknown joint (expected one of {list(JOINTS)})"
+                            )
+                        when[row, JOINTS.index(jn)] = sf.num(v, f"{at}.{name}.{jn}", lo, hi)
+            branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min, when))
+            hbo = br.get("hands_back_overhung", False)
+            if not isinstance(hbo, bool):
+                raise sf.err(f"{at}.hands_back_overhung", f"must be true or false, got {hbo!r}")
+            branch_overhung[kk].append(hbo)
+            rbo = br.get("runs_branch_only_states", False)
+            if not isinstance(rbo, bool):
+                raise sf.err(f"{at}.runs_branch_only_states", f"must be true or false, got {rbo!r}")
+            branch_runs[kk].append(rbo)
             ad = sisn.adopt.copy()
             names = br.get("adopt_pose", [])
             if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
@@ -670,7 +779,7 @@ def _aun(
             variants.append((-1, kk, sf, wd_b, rs_b, {**own_rs, **b_rs}))
     n_sel = N_SISN_SEL + sum(1 for v in variants if v[0] < 0)
     w_in = np.concatenate((w_in, np.repeat(base[None], n_sel - N_SISN_SEL, axis=0)))
-    w_rs = np.zeros((n_sel, 6, 18))
+    w_rs = np.zeros((n_sel, 6, na))
     drives: list[dict[int, list[str]]] = [{} for _ in range(n_sel)]  # per variant: action -> joints it drives
     extra = N_SISN_SEL
     branch_sel: list[list[int]] = [[] for _ in range(N_SISN)]  # per SISN: each branch variant's sel, in order
@@ -754,13 +863,15 @@ def _aun(
         modes=modes,
         branches=tuple(
             tuple(
-                (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait, roll_min)
-                for (mx, bmin, at_idx, smax, wait, roll_min), sel in zip(
+                (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait, roll_min, when)
+                for (mx, bmin, at_idx, smax, wait, roll_min, when), sel in zip(
                     branch_cond[k], branch_sel[k], strict=True
                 )
             )
             for k in range(N_SISN)
         ),
+        branch_overhung=tuple(tuple(b) for b in branch_overhung),
+        branch_runs=tuple(tuple(b) for b in branch_runs),
         adopt_branch=np.array(adopt_branch).reshape(len(adopt_branch), len(sisn.adopt)),
         w_in_branch=w_in_branch,
         w_rs_branch=w_rs_branch,
@@ -773,7 +884,7 @@ def _state_index(sisn: SISNParams, k: int, name: str) -> int | None:
     return next((i for i, sn in enumerate(sisn.state_names) if sn.split(":")[0] == f"sisn{k}.{name}"), None)
 
 
-def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
+def _trace_names(sisn: SISNParams, n_actions: int) -> tuple[str, ...]:
     names = ["mose.ir0_lp", "mose.ir1_lp", "mose.ir2_lp", "mose.bend_deg", "mose.bend_low_deg", "mose.om"]
     names += ["mose.branch"]  # the running SISN's [[branch]], 1-based (0: its own keyframes)
     names += ["mose.sisn"]  # the running SISN (0..4; -1: none, LoCo)
@@ -795,7 +906,7 @@ def _trace_names(sisn: SISNParams) -> tuple[str, ...]:
     names += [o for _, o in flat_names]  # output neurons (odd), flat order
     names += [f"sisn{k}.state" for k in range(N_SISN)]
     units = []
-    for layer, n in enumerate(AU_LAYER_SIZES):
+    for layer, n in enumerate(layer_sizes(n_actions)):
         units += [f"au{layer}.u{j}" for j in range(n)]
     names += [u + "+" for u in units] + [u + "-" for u in units]
     names += [f"mn.{j}" for j in JOINTS] + ["mn.em_front", "mn.em_hind"]
@@ -835,7 +946,7 @@ def load_params(settings: ControllerSettings | None = None, *, data_dir: Path | 
     win = s.mose_windows()
     en_base = np.ones(aun.units.n)
     en_base[aun.au2_motor] = 0.0
-    names = _trace_names(sisn)
+    names = _trace_names(sisn, len(actions))
     return Params(
         settings=s,
         joint_home=home,

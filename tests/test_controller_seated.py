@@ -85,7 +85,7 @@ def test_the_sisn1_seats_span_the_bevel_they_were_measured_on() -> None:
 
 @pytest.mark.parametrize(("bend", "shallow"), [(37.0, True), (45.0, False)])
 def test_sisn1_presses_from_the_measured_pose_only_on_a_shallow_seat(bend: float, shallow: bool) -> None:
-    seated = [i + 1 for i, (_, _, _, at, _, _, _) in enumerate(P.aun.branches[1]) if at >= 0]
+    seated = [i + 1 for i, (_, _, _, at, *_) in enumerate(P.aun.branches[1]) if at >= 0]
     assert len(seated) == 1
     nxt = _step_into(P, 3, "sisn1.s10", "sisn1.s12", SISN1_SEATS[bend])
     assert nxt.branch == (seated[0] if shallow else 0)
@@ -94,7 +94,7 @@ def test_sisn1_presses_from_the_measured_pose_only_on_a_shallow_seat(bend: float
 
 
 def test_the_seated_branch_is_chosen_on_the_tick_s18_turns_on_and_then_kept() -> None:
-    ((_, _, _, at, bend_max, _, _),) = [b for b in P.aun.branches[2] if b[3] >= 0]
+    ((_, _, _, at, bend_max, *_),) = [b for b in P.aun.branches[2] if b[3] >= 0]
     assert at == _idx(P, "sisn2.s18") and bend_max == -75.0
     st_ = c.initial_state(P, np.array(P.joint_home))
     s18 = np.eye(len(st_.sisn_s))[at]
@@ -108,7 +108,7 @@ def test_the_seated_branch_is_chosen_on_the_tick_s18_turns_on_and_then_kept() ->
     ("old", "new", "match"),
     [
         ('at_state = "s18"\n', 'at_state = "s40"\n', r"branch\[0\]\.at_state: no state 's40'"),
-        ("seated_bend_max_deg = -75.0\n", "", r"branch\[0\]: a seated branch needs both"),
+        ("seated_bend_max_deg = -75.0\n", "", r"branch\[0\]: a seated branch needs at_state and one of"),
         ("seated_bend_max_deg = -75.0\n", "seated_bend_max_deg = -75.0\nbend_min_deg = 10.0\n", "one kind"),
         ("seated_bend_max_deg = -75.0\n", "seated_bend_max_deg = -275.0\n", r"seated_bend_max_deg"),
     ],

@@ -28,9 +28,10 @@ def edit(path: Path, old: str, new: str) -> None:
 
 def test_shipped_weights_load_with_the_papers_sizes():
     p = load_params()
-    assert p.sisn.counts == (15, 14, 16, 12, 25)  # the paper's SISN0..3, and SISN4 (DEV 8)
+    assert p.sisn.counts == (15, 14, 16, 12, 33)  # the paper's SISN0..3, and SISN4 (DEV 8, 8c)
     assert p.sisn.om == (2, 3, 4, 5, 2) and p.sisn.replaces == (-1, -1, -1, -1, 0)
-    assert p.aun.units.n == 60
+    # The paper's 60 units (18, 18, 8, 8, 8), and AU0 / AU1 one unit more for each of SISN4's 10 DEV actions.
+    assert p.aun.units.n == 60 + 2 * 10
     assert p.ipn_w.shape == (6, 11)
 
 
@@ -170,7 +171,8 @@ def test_sisn1_runs_the_hind_foot_reflex_on_the_finer_band_and_everything_else_t
     beta = p.aun.units.beta[0]
     assert beta[j_front] == beta[j_hind] == -405.0  # en 400 + ae 5 mm (Tab S4)
     band = beta[j_hind] + p.aun.reflex_bias[:, j_hind]  # per sel: SISN0..4, LoCo
-    assert band.tolist() == [-405.0, -403.0, -405.0, -405.0, -405.0, -405.0]  # ae 3 mm in SISN1 (DEV 7k)
+    # ae 3 mm in SISN1 (DEV 7k) and in SISN4 (its overhang branch's hind landings, DEV 8c)
+    assert band.tolist() == [-405.0, -403.0, -405.0, -405.0, -403.0, -405.0]
     front = beta[j_front] + p.aun.reflex_bias[:, j_front]
     assert front.tolist() == [-405.0, -405.0, -405.0, -405.0, -403.0, -405.0]  # and the rolled seat's (DEV 8)
 
@@ -189,7 +191,7 @@ def test_adopt_pose_must_be_a_boolean(data):
 
 def test_a_branchs_roll_condition_out_of_range_is_named(data):
     edit(data / "sisn4.toml", "roll_min_rad = 0.0001", "roll_min_rad = 2.0")
-    with pytest.raises(WeightsError, match=r"sisn4\.toml: branch\.roll_min_rad"):
+    with pytest.raises(WeightsError, match=r"sisn4\.toml: branch\[0\]\.roll_min_rad"):
         load_params(data_dir=data)
 
 

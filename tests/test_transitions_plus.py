@@ -10,9 +10,9 @@ bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-deg
 lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
 37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
-leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is not
-crossed: SISN4 runs it (sisn4.toml DEV 8) and the front foot peels under the overhang; its test is a strict
-xfail that names the gap, and tests/test_transitions_plus135.py crosses +135 from a descent.
+leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is
+SISN4's (sisn4.toml DEV 8): it reads the overhang from M2's load at the rolled seat and runs its overhang
+branch (DEV 8c), then LoCo crawls on under it; tests/test_transitions_plus135.py crosses +135 from a descent.
 """
 
 from __future__ import annotations
@@ -238,23 +238,9 @@ def plus135() -> dict[str, Any]:
     return one_trial("exp1-plus135")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="SISN4's rolled crossing (sisn4.toml DEV 8) seats the front foot on a 135 deg overhang, but "
-    "hanging under it the front magnet peels as the hind foot swings up to the pole (s12); it crosses "
-    "from a 45 deg descent onto a vertical pipe (tests/test_transitions_plus135.py)",
-)
-def test_the_robot_crosses_the_135_degree_overhang_and_reaches_the_goal(plus135: dict[str, Any]) -> None:
-    assert plus135["success"], plus135["failure"]
-
-
-def test_the_135_degree_overhang_failure_is_diagnosed_as_the_front_peeling_in_sisn4s_swing(
-    plus135: dict[str, Any],
-) -> None:
-    # What the xfail above fails with, as the runner explains it: SISN4 (not SISN0) runs OM 2 from the bend,
-    # seats the rolled front foot, and the front magnet peels while the hind foot swings up (s12). When
-    # +135 is crossed this test goes with the xfail.
-    trial = plus135
-    failure = str(trial["failure"])
-    assert failure.startswith("peeled off in state sisn4.s12"), failure
-    assert [t["last_state"] for t in trial["transitions"]] == ["sisn4.s12"]
+def test_the_robot_crosses_the_135_degree_overhang_and_crawls_on_under_it(plus135: dict[str, Any]) -> None:
+    # SISN4 seats the rolled front foot, reads the overhang in M2's load as the hind foot is released (its
+    # seated branch, sisn4.toml "Under an overhang"), unrolls beside the pipes, lands the hind foot up the
+    # overhang, turns, and hands LoCo back folded; LoCo crawls on to 0.9 m past the corner.
+    _crossed_with_a_foot_always_attached(plus135, om=2)
+    assert [t["last_state"] for t in plus135["transitions"]] == ["sisn4.s62"]  # it ran to its reset

@@ -4,8 +4,8 @@ Experiment 2's last condition: a 45-degree descent onto a vertical pipe. The sce
 (Experiment 2's last two segments, shortened), not shipped. MoSe must pick OM 2 and, from the bend-angle
 neuron, SISN4 in SISN0's place; SISN4 rolls the front foot onto the vertical pipe, brings the hind foot over
 it, turns the robot 180 degrees and hands back to LoCo, which climbs on. On a level pipe onto a 135-degree
-overhang (exp1-plus135) the same crossing peels the front foot as the hind foot swings up (a strict xfail
-and its diagnosis in tests/test_transitions_plus.py).
+overhang (exp1-plus135) SISN4 takes its overhang branch instead (tests/test_transitions_plus.py); here the
+rolled seat's load on M2 must keep it on its own keyframes.
 """
 
 from __future__ import annotations

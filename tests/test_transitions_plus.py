@@ -238,6 +238,12 @@ def plus135() -> dict[str, Any]:
     return one_trial("exp1-plus135")
 
 
+def test_a_120_degree_overhang_is_crossed_by_sisn4s_overhang_branch() -> None:
+    # From 107 deg SISN4 runs OM 2 (its close searches to M2 1.1): a 120-degree overhang, once SISN0's
+    # reach collided there, is crossed by the overhang branch as +135 is.
+    _crossed_with_a_foot_always_attached(one_trial(bend_variant("exp1-plus135", 120.0)), om=2)
+
+
 def test_the_robot_crosses_the_135_degree_overhang_and_crawls_on_under_it(plus135: dict[str, Any]) -> None:
     # SISN4 seats the rolled front foot, reads the overhang in M2's load as the hind foot is released (its
     # seated branch, sisn4.toml "Under an overhang"), unrolls beside the pipes, lands the hind foot up the

@@ -376,7 +376,8 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             ovh_hind += g * (float(obs.current_a[1]) - ovh_hind)
         else:
             ovh_front += g * (float(obs.current_a[4]) - ovh_front)
-    if leaving and state.branch and params.aun.branch_overhung[run_prev][state.branch - 1]:
+    handed_over = bool(leaving and state.branch and params.aun.branch_overhung[run_prev][state.branch - 1])
+    if handed_over:
         # DEV 8c: a SISN branch that ends under an overhang (sisn4.toml hands_back_overhung) hands LoCo back
         # overhung and folded: the neurons start at their on bounds (they read only in mid-swing, so the
         # first steps, unfolded, would come before them), and the landed feet already stand folded.
@@ -449,7 +450,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # 0.1 m tighter, the front foot lets go 0.18 m from the hind, and 20/20 (seeds 0-1) crawled on. The fold
     # moves toward its target (overhung or not) only while a foot swings (in double support the chain is
     # closed between the two seated feet), at loco_overhang_fold_rate_m per tick.
-    fold = s.loco_overhang_fold_m if leaving and overhung else state.fold
+    fold = s.loco_overhang_fold_m if handed_over else state.fold
     if om == 1 and single:
         goal = s.loco_overhang_fold_m if overhung else 0.0
         fold += _clip(goal - fold, s.loco_overhang_fold_rate_m)

@@ -209,6 +209,13 @@ class _File:
             raise self.err(key, f"must be within [{lo}, {hi}], got {v}")
         return float(v)
 
+    def flag(self, tbl: dict[str, Any], key: str, path: str, default: bool = False) -> bool:
+        """An optional true/false entry `key` of `tbl` (at `path`), `default` when absent."""
+        v = tbl.get(key, default)
+        if not isinstance(v, bool):
+            raise self.err(f"{path}.{key}", f"must be true or false, got {v!r}")
+        return v
+
     def no_extra(self, tbl: dict[str, Any], allowed: tuple[str, ...] | set[str], path: str) -> None:
         for k in tbl:
             if k not in allowed:
@@ -458,23 +465,15 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
                 raise f.err(f"{path}.trigger", f"must be 'internal', 'enable' or 'ipn0'..'ipn5', got {tr!r}")
             if i == 0 and tr != "enable":
                 raise f.err(f"{path}.trigger", "s0 must be triggered by 'enable'")
-            w = s.get("wait_for_motion", default_wait)
-            if not isinstance(w, bool):
-                raise f.err(f"{path}.wait_for_motion", f"must be true or false, got {w!r}")
-            wait.append(1.0 if w else 0.0)
-            ad = s.get("adopt_pose", False)
-            if not isinstance(ad, bool):
-                raise f.err(f"{path}.adopt_pose", f"must be true or false, got {ad!r}")
-            adopt.append(1.0 if ad else 0.0)
+            wait.append(1.0 if f.flag(s, "wait_for_motion", path, default_wait) else 0.0)
+            adopt.append(1.0 if f.flag(s, "adopt_pose", path) else 0.0)
             yl = s.get("comply", [])
             if not isinstance(yl, list) or any(j not in JOINTS for j in yl):
                 raise f.err(
                     f"{path}.comply", f"must be a list of joint names out of {list(JOINTS)}, got {yl!r}"
                 )
             comply.append([1.0 if j in yl else 0.0 for j in JOINTS])
-            bo = s.get("branch_only", False)
-            if not isinstance(bo, bool):
-                raise f.err(f"{path}.branch_only", f"must be true or false, got {bo!r}")
+            bo = f.flag(s, "branch_only", path)
             if bo and (tr != "internal" or i >= m - 2):
                 raise f.err(
                     f"{path}.branch_only", "only an internally triggered state before the reset may be"
@@ -497,23 +496,19 @@ def _sisn(f: _File, files: list[_File], actions: tuple[str, ...]) -> SISNParams:
             owner.append(k)
             snames.append(f"{n}.{key}: {does}")
         # The bypass ring: each run of branch_only states is bridged from the state before it to the next.
-        for i in range(m):
-            g = base + i
-            b_trig.append(trig[g])
-            b_prev.append(prev[g])
-            b_next.append(nxt[g])
-        for i in range(1, m):
-            g = base + i
-            if bonly[g] or not bonly[g - 1]:
+        b_trig += trig[base : base + m]
+        b_prev += prev[base : base + m]
+        b_next += nxt[base : base + m]
+        before = base  # the last state that runs (s0 never is branch_only)
+        for g in range(base + 1, base + m):
+            if bonly[g]:
                 continue
-            first = i - 1
-            while bonly[base + first]:
-                first -= 1
-            before = base + first  # the last state that runs before this run of branch_only states
-            b_prev[g] = before
-            b_next[before] = g
-            if trig[g] == g - 1:  # internal: triggered by the previous state's output neuron
-                b_trig[g] = before
+            if before != g - 1:  # a run of branch_only states lies between
+                b_prev[g] = before
+                b_next[before] = g
+                if trig[g] == g - 1:  # internal: triggered by the previous state's output neuron
+                    b_trig[g] = before
+            before = g
         idle.append(base + m - 1)
         release.append((base + m - 2, base + m - 1))
         base += m
@@ -661,7 +656,7 @@ def _aun(
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks,
-    # roll min rad)
+    # roll min rad, seated joint bounds: rows current max A, position min rad, position max rad)
     branch_cond: list[list[tuple[float, float, int, float, int, float, FloatArray]]] = [
         [] for _ in range(N_SISN)
     ]
@@ -753,14 +748,8 @@ def _aun(
                             )
                         when[row, JOINTS.index(jn)] = sf.num(v, f"{at}.{name}.{jn}", lo, hi)
             branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min, when))
-            hbo = br.get("hands_back_overhung", False)
-            if not isinstance(hbo, bool):
-                raise sf.err(f"{at}.hands_back_overhung", f"must be true or false, got {hbo!r}")
-            branch_overhung[kk].append(hbo)
-            rbo = br.get("runs_branch_only_states", False)
-            if not isinstance(rbo, bool):
-                raise sf.err(f"{at}.runs_branch_only_states", f"must be true or false, got {rbo!r}")
-            branch_runs[kk].append(rbo)
+            branch_overhung[kk].append(sf.flag(br, "hands_back_overhung", at))
+            branch_runs[kk].append(sf.flag(br, "runs_branch_only_states", at))
             ad = sisn.adopt.copy()
             names = br.get("adopt_pose", [])
             if not isinstance(names, list) or not all(isinstance(n, str) for n in names):

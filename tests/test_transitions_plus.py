@@ -12,7 +12,8 @@ lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
 leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is
 SISN4's (sisn4.toml DEV 8): it reads the overhang from M2's load at the rolled seat and runs its overhang
-branch (DEV 8c), then LoCo crawls on under it; tests/test_transitions_plus135.py crosses +135 from a descent.
+branch (DEV 8c), then LoCo crawls on under it, and so from 107 degrees (a 108-degree draw where the hind
+release used to peel the front foot); tests/test_transitions_plus135.py crosses +135 from a descent.
 """
 
 from __future__ import annotations
@@ -242,6 +243,13 @@ def test_a_120_degree_overhang_is_crossed_by_sisn4s_overhang_branch() -> None:
     # From 107 deg SISN4 runs OM 2 (its close searches to M2 1.1): a 120-degree overhang, once SISN0's
     # reach collided there, is crossed by the overhang branch as +135 is.
     _crossed_with_a_foot_always_attached(one_trial(bend_variant("exp1-plus135", 120.0)), om=2)
+
+
+def test_the_hind_release_under_a_108_degree_overhang_keeps_the_front_foot_seated() -> None:
+    # The shallower the overhang, the farther the rolled seat leaves the centre of mass from the front sole
+    # (0.21 m at 108 deg). On this draw the front foot peeled as s10 lifted the hind foot, until the
+    # overhang branch folded M2 fast enough to draw the hind foot in as it lifts (sisn4.toml, session 22).
+    _crossed_with_a_foot_always_attached(one_trial(bend_variant("exp1-plus135", 108.0), trial=1), om=2)
 
 
 def test_the_robot_crosses_the_135_degree_overhang_and_crawls_on_under_it(plus135: dict[str, Any]) -> None:

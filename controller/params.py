@@ -128,7 +128,8 @@ class AUNParams:
     # turns on, when the pitch between the soles the measured joints give (loco.fk, deg: the bend two
     # seated feet span) is at most seated_bend_max_deg (inf: not asked), and each joint's present current
     # and position lie within the last entry's rows (current_max_a, joint_min_rad, joint_max_rad; +-inf:
-    # not asked).
+    # not asked); of several seated branches that hold, the last listed runs. A branch may take its
+    # keyframes from an earlier one (keyframes_of), so one set can be chosen by either of two conditions.
     branches: tuple[tuple[tuple[float, float, int, int, float, int, float, FloatArray], ...], ...] = (
         (),
     ) * N_SISN
@@ -559,6 +560,28 @@ def layer_sizes(n_actions: int) -> tuple[int, ...]:
     return (n_actions, n_actions, 8, 8, 8)
 
 
+# What a branch's keyframes_of copies from an earlier branch of its SISN: everything but the condition.
+_BRANCH_KEYFRAMES = ("adopt_pose", "hands_back_overhung", "runs_branch_only_states", "W_D", "W_E_rs")
+
+
+def _keyframes_of(sf: _File, br: dict[str, Any], raw: list[Any], bi: int, at: str) -> dict[str, Any]:
+    """The branch `br` with its keyframes and flags taken from the earlier branch its keyframes_of names,
+    so that one set of keyframes can be chosen by more than one condition (the conditions of one branch
+    must all hold)."""
+    ref = br["keyframes_of"]
+    names = [f"branch[{j}]" for j in range(bi)]
+    if ref not in names:
+        raise sf.err(f"{at}.keyframes_of", f"must name an earlier branch of this SISN {names}, got {ref!r}")
+    own = [k for k in _BRANCH_KEYFRAMES if k in br]
+    if own:
+        raise sf.err(f"{at}.{own[0]}", f"comes from {ref} (keyframes_of); set it there")
+    src = sf.table(raw[names.index(ref)], ref)
+    if "keyframes_of" in src:
+        raise sf.err(f"{at}.keyframes_of", f"{ref} takes its own keyframes from another branch; name it")
+    copied = {k: src[k] for k in _BRANCH_KEYFRAMES if k in src}
+    return {**copied, **{k: v for k, v in br.items() if k != "keyframes_of"}}
+
+
 def _aun(
     f: _File,
     actions: tuple[str, ...],
@@ -691,12 +714,14 @@ def _aun(
         for bi, item in enumerate(raw_br if listed else [raw_br]):
             at = f"branch[{bi}]" if listed else "branch"
             br = sf.table(item, at)
+            if "keyframes_of" in br:
+                br = _keyframes_of(sf, br, raw_br if listed else [], bi, at)
             sensed_keys = ("ir1_minus_ir0_max_mm", "bend_min_deg", "front_wait_min_ticks", "roll_min_rad")
             seated_keys = ("seated_bend_max_deg", "current_max_a", "joint_min_rad", "joint_max_rad")
             keys = ("doc", *sensed_keys, "at_state", *seated_keys)
             sf.no_extra(
                 br,
-                (*keys, "adopt_pose", "hands_back_overhung", "runs_branch_only_states", "W_D", "W_E_rs"),
+                (*keys, *_BRANCH_KEYFRAMES, "keyframes_of"),
                 at,
             )
             sensed = any(k in br for k in sensed_keys)

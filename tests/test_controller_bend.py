@@ -101,7 +101,7 @@ def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
 
 @pytest.mark.parametrize(
     ("theta_deg", "branch"),
-    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 2), (95.0, 2), (100.0, 2), (102.0, 1), (105.0, 1)],
+    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 2), (95.0, 2), (100.0, 2), (102.0, 1), (104.0, 1)],
 )
 def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_bend(
     theta_deg: float, branch: int
@@ -130,10 +130,10 @@ def test_sisn4_rolls_to_plus_pi_when_it_arrives_rolled_the_other_way(roll_rad: f
             assert P.aun.w_in_branch[variant, m3, col] == pytest.approx(target)
 
 
-@pytest.mark.parametrize("theta_deg", [110.0, 118.0, 122.0, 135.0])
-def test_from_107_degrees_sisn4_runs_om_2_in_sisn0s_place(theta_deg: float) -> None:
-    # sisn4.toml DEV 8: replaces = 0 with replace_bend_min_deg = 107 (the rolled crossing; 120 until the
-    # overhang branch, DEV 8c, crossed +108..+130 with it).
+@pytest.mark.parametrize("theta_deg", [105.0, 110.0, 118.0, 122.0, 135.0])
+def test_from_104_5_degrees_sisn4_runs_om_2_in_sisn0s_place(theta_deg: float) -> None:
+    # sisn4.toml DEV 8: replaces = 0 with replace_bend_min_deg = 104.5 (the rolled crossing; 120 until the
+    # overhang branch, DEV 8c, crossed +108..+130 with it, 107 until its hind release held from +105).
     st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
     assert (st_.om, st_.run, st_.branch) == (2, 4, 0)
     active = st_.active_states(P)

@@ -35,13 +35,19 @@ def _idx(name: str) -> int:
     return next(i for i, n in enumerate(P.sisn.state_names) if n.startswith(f"{name}:"))
 
 
-def _overhang_branches() -> dict[str, int]:
-    """1-based branch numbers of SISN4's seated branches, by the side of M3 they ask for."""
-    out = {}
+def _overhang_branches() -> dict[str, list[int]]:
+    """1-based branch numbers of SISN4's seated branches, by the side of M3 they ask for (the one chosen by
+    M2's load first, then the one chosen by the seat's M2)."""
+    out: dict[str, list[int]] = {"+pi": [], "-pi": []}
     for i, (_, _, _, at, _, _, _, when) in enumerate(P.aun.branches[4]):
         if at >= 0:
-            out["+pi" if when[1][3] > -math.inf else "-pi"] = i + 1
+            out["+pi" if when[1][3] > -math.inf else "-pi"].append(i + 1)
     return out
+
+
+def _keyframes(branch: int) -> tuple[np.ndarray, np.ndarray]:
+    variant = P.aun.branches[4][branch - 1][2]
+    return P.aun.w_in_branch[variant], P.aun.w_rs_branch[variant]
 
 
 def _obs(joints: tuple[float, ...], m2_a: float | None) -> c.Obs:
@@ -69,8 +75,14 @@ def _into_s10(joints: tuple[float, ...], m2_a: float | None, branch: int = 0) ->
     return nxt
 
 
-def test_sisn4_has_one_overhang_branch_per_roll_side() -> None:
-    assert set(_overhang_branches()) == {"+pi", "-pi"}
+def test_sisn4_has_one_set_of_overhang_keyframes_per_roll_side_chosen_by_load_or_by_seat() -> None:
+    br = _overhang_branches()
+    assert [len(br[side]) for side in ("+pi", "-pi")] == [2, 2]
+    for side in ("+pi", "-pi"):
+        by_load, by_seat = (_keyframes(b) for b in br[side])
+        assert all(np.array_equal(x, y) for x, y in zip(by_load, by_seat, strict=True))
+        assert P.aun.branch_overhung[4][br[side][1] - 1] and P.aun.branch_runs[4][br[side][1] - 1]
+    assert not np.array_equal(_keyframes(br["+pi"][0])[0], _keyframes(br["-pi"][0])[0])
 
 
 @pytest.mark.parametrize("m2_a", [-1.72, -1.88, -2.07])
@@ -78,8 +90,18 @@ def test_sisn4_has_one_overhang_branch_per_roll_side() -> None:
 def test_an_overhang_seat_takes_the_overhang_branch_of_its_roll_side(m2_a: float, side: float) -> None:
     joints = (*SEAT[:3], side * math.pi, *SEAT[4:])
     want = _overhang_branches()["+pi" if side > 0 else "-pi"]
-    assert _into_s10(joints, m2_a).branch == want
-    assert _into_s10(joints, m2_a, branch=1).branch == want  # also after the start's roll branch
+    assert _into_s10(joints, m2_a).branch in want
+    assert _into_s10(joints, m2_a, branch=1).branch in want  # also after the start's roll branch
+
+
+@pytest.mark.parametrize("m2_a", [-1.0, -0.5, None])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_shallower_overhangs_seat_takes_the_overhang_keyframes_whatever_m2s_load(
+    m2_a: float | None, side: float
+) -> None:
+    # At 105 deg the rolled seat closed only to M2 1.35, and the press's push on M2 eased to -1.0 A by s10.
+    joints = (SEAT[0], SEAT[1], 1.35, side * math.pi, *SEAT[4:])
+    assert _into_s10(joints, m2_a).branch == _overhang_branches()["+pi" if side > 0 else "-pi"][1]
 
 
 @pytest.mark.parametrize("m2_a", [-0.56, -0.72, -1.1])
@@ -109,8 +131,9 @@ def test_on_its_own_keyframes_the_chain_passes_over_the_overhang_states(branch: 
     assert len(active) == 1 and active[0].startswith("sisn4.s32:"), active
 
 
-def test_under_the_overhang_branch_s14_hands_on_to_the_unroll() -> None:
-    active = _after_s14(_overhang_branches()["+pi"]).active_states(P)
+@pytest.mark.parametrize("which", [0, 1])
+def test_under_the_overhang_branch_s14_hands_on_to_the_unroll(which: int) -> None:
+    active = _after_s14(_overhang_branches()["+pi"][which]).active_states(P)
     assert len(active) == 1 and active[0].startswith("sisn4.s16:"), active
 
 
@@ -126,7 +149,7 @@ def _leaving(branch: int) -> c.State:
 
 
 def test_the_overhang_branch_hands_loco_back_overhung_and_folded() -> None:
-    nxt = _leaving(_overhang_branches()["+pi"])
+    nxt = _leaving(_overhang_branches()["+pi"][1])
     assert nxt.overhung and nxt.fold == pytest.approx(S.loco_overhang_fold_m)
     # The neurons start at their on bounds (not at the level pipe's readings, which would unlatch it).
     assert nxt.overhang == pytest.approx((S.loco_overhang_m1_on_a, S.loco_overhang_m4_on_a))
@@ -171,6 +194,21 @@ def _sisn4_text() -> str:
             r"runs_branch_only_states: must be",
         ),
         ("branch_only = true   #", "branch_only = 1   #", r"s16\.branch_only: must be true or false"),
+        (
+            'keyframes_of = "branch[1]"',
+            'keyframes_of = "branch[4]"',
+            r"branch\[3\]\.keyframes_of: must name an earlier branch",
+        ),
+        (
+            'keyframes_of = "branch[1]"',
+            'keyframes_of = "branch[1]"\nhands_back_overhung = true',
+            r"branch\[3\]\.hands_back_overhung: comes from branch\[1\]",
+        ),
+        (
+            'keyframes_of = "branch[2]"',
+            'keyframes_of = "branch[3]"',
+            r"branch\[4\]\.keyframes_of: branch\[3\] takes its own keyframes from another branch; name it",
+        ),
     ],
 )
 def test_a_bad_overhang_branch_is_refused_naming_its_key(

@@ -208,7 +208,7 @@ def test_comply_must_be_a_list_of_joint_names(data, value):
         ("replaces = 0 ", "replaces = 4 ", r"replaces: must be within \[0, 3\], got 4"),
         ("replaces = 0 ", "replaces = 0.5 ", r"replaces: must be the index of an earlier SISN, got 0.5"),
         ("replaces = 0 ", "replaces = 1 ", r"replaces: SISN1 runs OM 3, this file's om is 2"),
-        ("replace_bend_min_deg = 107.0", "", r"replaces: needs both replaces"),
+        ("replace_bend_min_deg = 104.5", "", r"replaces: needs both replaces"),
         ("replaces = 0 ", "", r"replaces: needs both replaces"),
     ],
     ids=["not-earlier", "not-an-index", "other-om", "no-bend", "no-replaces"],
@@ -221,7 +221,7 @@ def test_a_sisn_replacing_another_is_checked_naming_the_key(data, old, new, mess
 
 def test_two_sisns_on_one_om_need_replaces(data):
     edit(data / "sisn4.toml", "replaces = 0 ", "# replaces = 0 ")
-    edit(data / "sisn4.toml", "replace_bend_min_deg = 107.0", "# replace_bend_min_deg = 107.0")
+    edit(data / "sisn4.toml", "replace_bend_min_deg = 104.5", "# replace_bend_min_deg = 104.5")
     with pytest.raises(WeightsError, match=r"sisn4\.toml: om: OM 2 already enables another SISN"):
         load_params(data_dir=data)
 

@@ -12,7 +12,7 @@ lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
 leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is
 SISN4's (sisn4.toml DEV 8): it reads the overhang from M2's load at the rolled seat and runs its overhang
-branch (DEV 8c), then LoCo crawls on under it, and so from 107 degrees (a 108-degree draw where the hind
+branch (DEV 8c), then LoCo crawls on under it, and so from 104.5 degrees (a 108-degree draw where the hind
 release used to peel the front foot); tests/test_transitions_plus135.py crosses +135 from a descent.
 """
 
@@ -240,7 +240,7 @@ def plus135() -> dict[str, Any]:
 
 
 def test_a_120_degree_overhang_is_crossed_by_sisn4s_overhang_branch() -> None:
-    # From 107 deg SISN4 runs OM 2 (its close searches to M2 1.1): a 120-degree overhang, once SISN0's
+    # From 104.5 deg SISN4 runs OM 2 (its close searches to M2 1.1): a 120-degree overhang, once SISN0's
     # reach collided there, is crossed by the overhang branch as +135 is.
     _crossed_with_a_foot_always_attached(one_trial(bend_variant("exp1-plus135", 120.0)), om=2)
 

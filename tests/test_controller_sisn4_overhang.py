@@ -90,8 +90,8 @@ def test_sisn4_has_one_set_of_overhang_keyframes_per_roll_side_chosen_by_load_or
 def test_an_overhang_seat_takes_the_overhang_branch_of_its_roll_side(m2_a: float, side: float) -> None:
     joints = (*SEAT[:3], side * math.pi, *SEAT[4:])
     want = _overhang_branches()["+pi" if side > 0 else "-pi"]
-    assert _into_s10(joints, m2_a).branch in want
-    assert _into_s10(joints, m2_a, branch=1).branch in want  # also after the start's roll branch
+    assert _into_s10(joints, m2_a).branch == want[0]  # by its load: the seat (M2 2.02) is above 1.8
+    assert _into_s10(joints, m2_a, branch=1).branch == want[0]  # also after the start's roll branch
 
 
 @pytest.mark.parametrize("m2_a", [-1.0, -0.5, None])

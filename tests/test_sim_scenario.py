@@ -36,6 +36,20 @@ def test_shipped_scenario_places_the_robot_attached_on_the_pipe(name: str) -> No
     assert world.check_outcome() is None
 
 
+# An unfolded crawl has its feet 0.31 m apart (the CPG's home spacing), and IR2 looks down ahead of the front
+# sole; a goal too near the pipe's end is met only by a robot that steps off it. exp1-plus135 left 0.3 m
+# until session 23, and its bend variants crawling unfolded under a 101-102 degree overhang read the pipe's
+# end under the front foot as a drop (0/10 each). Experiment 2 leaves 0.49 m (its elbow's arc is shorter
+# than the two legs) and LoCo reaches its goal there.
+ROOM_PAST_GOAL_MM = 450.0
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_leaves_pipe_past_its_goal_for_the_front_foot_and_its_irs(name: str) -> None:
+    sc = load_scenario(name)
+    assert sc.length_mm - sc.goal_mm >= ROOM_PAST_GOAL_MM
+
+
 def test_exp2_pipeline_is_seven_and_a_half_metres_with_the_papers_conditions() -> None:
     sc = load_scenario("exp2-pipeline")
     assert sum(seg.length_mm for seg in sc.segments) == pytest.approx(7500.0)

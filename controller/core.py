@@ -22,6 +22,9 @@ Rules:
 - LoCo's current relief (ControllerSettings loco_relief_*): while both feet hold, a pitch joint (M1, M2,
   M4) whose present current (obs.current_a) exceeds the bound has its goal eased against that current, a
   bounded offset that decays once a foot is free; a SISN starts LoCo again from none.
+- LoCo's roll hold (ControllerSettings loco_roll_hold_rad): as a step lands with the filtered roll that far
+  off the crown and no smaller than at the same foot's last landing, the CPG waits in that double support,
+  so neither foot is let go and the robot holds.
 - A SISN state's `comply` joints (ControllerSettings sisn_comply_*): while both feet hold, a listed joint
   whose present current exceeds the bound has its AU3 memory stepped against that current each tick, so
   the command follows the seat the magnets pull the sole into; AU3 keeps the result for the next state.
@@ -93,6 +96,10 @@ class State:
     clear_mm: float = (
         0.0  # the swinging foot's nearer toe/heel IR, low-passed over the swing (0 in double support)
     )
+    roll_hold: bool = False  # LoCo's roll hold is on (latched; settings.loco_roll_hold_rad)
+    in_ds: bool = True  # LoCo in a step's double support (both feet hold, the CPG in its window)
+    # |filtered roll| at LoCo's last two landings, older first (inf: none since start-up or a hand-back)
+    roll_ds: tuple[float, float] = (math.inf, math.inf)
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -169,6 +176,8 @@ def _sign_db(x: float, db: float) -> float:
 
 _NO_RELIEF = (0.0,) * 6
 _RELIEF_JOINTS = (1, 2, 4)  # the pitch joints (XM540) that close the chain between the two seated feet
+_NO_ROLL_DS = (math.inf, math.inf)
+_HOLD_JOINTS = (0, 3, 5)  # the yaw and roll joints (XM430): they yield only during LoCo's roll hold
 
 
 def _seated_holds(
@@ -197,18 +206,25 @@ def _yield_rad(current_a: float, bound_a: float, rate_rad: float) -> float:
 
 
 def _relief(
-    prev: tuple[float, ...], current_a: FloatArray | None, both_hold: bool, s: ControllerSettings
+    prev: tuple[float, ...],
+    current_a: FloatArray | None,
+    both_hold: bool,
+    s: ControllerSettings,
+    roll_hold: bool = False,
 ) -> tuple[float, ...]:
     """LoCo's current relief (ControllerSettings loco_relief_*): in double support a pitch joint drawing more
     than loco_relief_current_a steps its goal offset against its current; in single support the offsets
-    decay. No currents (None) leaves the offsets decaying as in single support."""
+    decay. No currents (None) leaves the offsets decaying as in single support. During LoCo's roll hold the
+    yaw and roll joints (M0, M3, M5) yield too, above loco_roll_hold_current_a."""
     if s.loco_relief_rate_rad == 0.0:
         return _NO_RELIEF
     out = list(prev)
     cur = current_a.tolist() if current_a is not None else None
-    for j in _RELIEF_JOINTS:
-        if both_hold and cur is not None:
-            step_rad = _yield_rad(cur[j], s.loco_relief_current_a, s.loco_relief_rate_rad)
+    joints = _RELIEF_JOINTS + (_HOLD_JOINTS if roll_hold else ())
+    for j in range(6):
+        if j in joints and both_hold and cur is not None:
+            bound_a = s.loco_relief_current_a if j in _RELIEF_JOINTS else s.loco_roll_hold_current_a
+            step_rad = _yield_rad(cur[j], bound_a, s.loco_relief_rate_rad)
             if step_rad:
                 out[j] = _clip(out[j] + step_rad, s.loco_relief_max_rad)
         else:
@@ -250,6 +266,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         l2 <= s.terrain_prime_ir2_max_mm and s.terrain_prime_min_deg <= bend_low <= s.terrain_prime_max_deg
     )
     om = state.om
+    holding = state.roll_hold and om == 1  # LoCo's roll hold (below): MoSe starts no OM while it lasts
     # The SISN that runs (DEV 8); a State with an OM but no SISN recorded (built by hand) runs the OM's own.
     run_prev = state.run if state.run >= 0 or om == 1 else sp.om.index(om)
     cand, count, refractory, armed = state.cand, state.count, state.refractory, state.armed
@@ -258,7 +275,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # LoCo only; 0 while the front foot swings; kept once it holds, until its next release.
     landing_wait = 0 if om != 1 or not f0 else state.front_wait + (0 if front_holds else 1)
     both_hold = front_holds and hind_holds
-    if om == 1 and armed in (2, 4):
+    if holding:
+        cand, count = 0, 0
+    elif om == 1 and armed in (2, 4):
         # OM 2 or OM 4 armed (its rule held while a foot swung): LoCo stops advancing (SP 0, below) and the OM
         # starts in the first double support, before the next step can put the front foot onto a falling
         # elbow's arc (OM 4) or into a +135 wedge (OM 2).
@@ -428,6 +447,28 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
             td = _press(s, td, hind_wait)
     else:
         td = td * s.touchdown_decay
+    # Roll hold (settings.loco_roll_hold_rad): as a step lands (the first tick of its double support), with
+    # the filtered roll that far off the crown and no smaller than at the same foot's last landing (the
+    # crab is not bringing the robot back), LoCo lets neither foot go. The CPG waits in that window, so both
+    # magnets stay on and the pose stays, until the roll reads under loco_roll_resume_rad (latched: standing
+    # still, it does not). MoSe starts no OM meanwhile (above), and M0, M3 and M5 yield to their load
+    # (_relief), so the closed chain does not wind a servo up to Overload.
+    in_ds = both_hold and magnets(state.o2 / lp.cpg_amp, s.em_overlap) == (True, True)
+    ds_start = om == 1 and not leaving and in_ds and not state.in_ds  # a step has just landed
+    roll_ds = state.roll_ds
+    if om != 1 or leaving:
+        in_ds, roll_ds = True, _NO_ROLL_DS  # start-up and a hand-back are no step's landing
+    elif ds_start:
+        roll_ds = (roll_ds[1], abs(roll))
+    if om != 1 or leaving or s.loco_roll_hold_rad == 0.0:
+        roll_hold = False
+    elif state.roll_hold:
+        roll_hold = abs(roll) >= s.loco_roll_resume_rad
+    else:  # two landings back is the same foot's last landing: the same phase of the gait's roll swing
+        roll_hold = ds_start and abs(roll) >= s.loco_roll_hold_rad and abs(roll) >= state.roll_ds[0]
+    if roll_hold:
+        o1, o2 = state.o1, state.o2
+        fr, hr = True, True
     if seat and (front_holds if seat == 1 else hind_holds):
         measured, commanded = _front_poses(s, lp, obs.joint_rad, state.mn)
         bears = (measured[1] - commanded[1]) * (1.0 if seat == 1 else -1.0) >= s.terrain_seat_m
@@ -617,7 +658,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         b = blend
         st = start_rad.tolist()
         loco_q = (home[0] + yaw, m1, m2, home[3] + twist + m3, m4, home[5] - yaw)
-        relief = _relief(state.relief, obs.current_a, both_hold, s)
+        relief = _relief(state.relief, obs.current_a, both_hold, s, roll_hold)
         q = np.array([(1.0 - b) * st[i] + b * (loco_q[i] + relief[i]) for i in range(6)])
         f_req, h_req = magnets(x2, s.em_overlap)
     else:
@@ -666,6 +707,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 clear_mm,
                 1.0 if overhung else 0.0,
                 fold,
+                1.0 if roll_hold else 0.0,
             ],
             ipn,
             s_new,
@@ -689,6 +731,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         refractory=refractory,
         speed=speed,
         roll=roll,
+        roll_hold=roll_hold,
+        in_ds=in_ds,
+        roll_ds=roll_ds,
         o1=o1,
         o2=o2,
         an=an,

@@ -911,6 +911,7 @@ def _trace_names(sisn: SISNParams, n_actions: int) -> tuple[str, ...]:
     names += ["loco.overhang.clear_mm"]  # the swinging foot's nearer toe/heel IR, low-passed over the swing
     names += ["loco.overhung"]  # latched from them: seat press and fold on (1) or off (0)
     names += ["loco.fold_m"]  # the overhang fold: what LoCo takes off the CPG's spacing under an overhang
+    names += ["loco.roll_hold"]  # 1 while LoCo holds both feet, rolled loco_roll_hold_rad off the crown
     names += [f"ipn.n{j}" for j in range(N_IPN)]
     flat_names = []
     for k, (off, m) in enumerate(zip(sisn.offsets, sisn.counts, strict=True)):

@@ -677,6 +677,36 @@ class ControllerSettings:
             max=0.5,
         ),
     )
+    # Roll hold (issue 5, session 25): as a step lands, with the filtered roll at least this far off the crown
+    # and no smaller than at the same foot's last landing (the AN crab is not bringing it back), LoCo lets
+    # neither foot go: the CPG waits in that double support, both feet on, and the robot holds where it
+    # stands (hold is the safe state). Recorded, exp2-pipeline seed 4 trial 4: after SISN1 the robot crawled
+    # up the 45 deg incline 0.06..0.09 rad off the crown for 70 s with the AN crab saturated, the hind
+    # landings reading 0.062, 0.071, 0.077, ... 0.089 rad; a hind foot then landed on the two pads of its low
+    # side at 0.10 rad, and the front release rolled the robot off the pipe. From a 10 deg roll on a level
+    # pipe the crab does bring it back, 0.012..0.018 rad less at each landing (test_controller_sim.py): no
+    # hold. In double support every other OM 1 tick of exp2-pipeline (seeds 0..4) and of the shipped exp1
+    # scenarios (seed 0) stayed within 0.050 rad. 0 = off.
+    loco_roll_hold_rad: float = field(
+        default=0.075,
+        metadata=_m(
+            "LoCo holds both feet from a landing this far off the crown, not nearer than the last (0 = off)",
+            "rad",
+            min=0.0,
+            max=0.5,
+        ),
+    )
+    loco_roll_resume_rad: float = field(
+        default=0.05,
+        metadata=_m("LoCo's roll hold ends once the filtered roll reads under this", "rad", min=0.0, max=0.5),
+    )
+    # During the hold the closed chain loads M3 sideways (the robot leans off the crown): with M3 held at its
+    # goal its position integral wound the current up to 2.3 A and Overload within 10 s (recorded, the trial
+    # above). So M0, M3 and M5 yield to a current above this, at loco_relief_rate_rad per tick.
+    loco_roll_hold_current_a: float = field(
+        default=1.0,
+        metadata=_m("during LoCo's roll hold M0, M3 and M5 yield above this current", "A", min=0.0, max=10.0),
+    )
     m3_gain: float = field(
         default=0.0,
         metadata=_m("proportional M3 balance term per rad of filtered roll (0 = off)", min=-10.0, max=10.0),
@@ -795,6 +825,12 @@ class ControllerSettings:
                 raise ValueError(
                     f"{steep}: must not be below {flat} ({getattr(self, flat)}), got {getattr(self, steep)}"
                 )
+
+        if self.loco_roll_hold_rad > 0.0 and self.loco_roll_resume_rad >= self.loco_roll_hold_rad:
+            raise ValueError(
+                f"loco_roll_resume_rad: must be below loco_roll_hold_rad ({self.loco_roll_hold_rad}),"
+                f" got {self.loco_roll_resume_rad}"
+            )
 
     def mose_bend_windows(self) -> tuple[tuple[float, float], ...]:
         """The bend-angle neuron's (lo, hi) window per OM 2..5, degrees."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -38,11 +39,15 @@ def roll_off_crown(world, deg: float) -> None:
     world.step_ticks(1)
 
 
-def crawl(roll_deg: float, ticks: int):
+def crawl(
+    roll_deg: float, ticks: int, p: c.Params | None = None, holds: list[tuple[bool, bool]] | None = None
+):
+    """Crawl `ticks` from `roll_deg` off the crown; `holds` (if given) collects, per tick, loco.roll_hold and
+    whether both feet are attached (ground truth)."""
     world = sim.make_world("straight", seed=0, trial=0)
     if roll_deg:
         roll_off_crown(world, roll_deg)
-    p = c.load_params()
+    p = p or c.load_params()
     st = c.initial_state(p, world.present_rad())
     both_off, rolls, outcome = 0, [], None
     for _ in range(ticks):
@@ -54,7 +59,9 @@ def crawl(roll_deg: float, ticks: int):
             joint_rad=world.present_rad(),
             magnet_on=(bool(world.magnet_on[0]), bool(world.magnet_on[1])),
         )
-        st, cmd, _ = c.step(p, st, obs)
+        st, cmd, trace = c.step(p, st, obs)
+        if holds is not None:
+            holds.append((trace["loco.roll_hold"] > 0.5, all(world.feet_attached())))
         both_off += not any(cmd.magnet_on)
         world.set_goals(cmd.joint_goal_rad)
         world.set_magnets(cmd.magnet_on)
@@ -80,3 +87,27 @@ def test_an_steps_back_to_the_crown_from_a_10_degree_roll():
     assert both_off == 0
     assert rolls[0] > 9.0
     assert np.abs(rolls[-300:]).max() < 5.0  # the last 10 s within 5 degrees
+
+
+def test_with_the_crab_off_a_10_degree_roll_stays_and_the_roll_hold_stands_the_robot_on_both_feet():
+    # The AN crab (above) brings the roll back, so LoCo's roll hold never starts there (its landings read less
+    # each time). With the crab off it does not come back: the hold starts as a step lands (from the third
+    # landing: two before it to compare with), and both feet stay attached from then on.
+    p = c.load_params()
+    no_crab = dataclasses.replace(p, settings=dataclasses.replace(p.settings, an_limit_rad=0.0))
+    held: list[tuple[bool, bool]] = []
+    world, both_off, rolls, outcome = crawl(10.0, 900, no_crab, held)  # 30 s
+    assert outcome is None and both_off == 0
+    first = next(i for i, (h, _) in enumerate(held) if h)
+    assert all(h and both for h, both in held[first:])
+    assert rolls[-1] > 9.0  # still rolled: held, not recovered
+    no_hold = dataclasses.replace(
+        no_crab, settings=dataclasses.replace(no_crab.settings, loco_roll_hold_rad=0.0)
+    )
+    moved: list[tuple[bool, bool]] = []
+    world_on, *_ = crawl(10.0, 900, no_hold, moved)
+    assert not any(h for h, _ in moved)
+    assert world.distance_mm() < world_on.distance_mm() / 2
+    shipped: list[tuple[bool, bool]] = []
+    crawl(10.0, 900, p, shipped)
+    assert not any(h for h, _ in shipped)  # the crab at work: no hold

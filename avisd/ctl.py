@@ -223,6 +223,8 @@ def render_status(status: Mapping[str, Any]) -> list[str]:
             "  (active: " + ", ".join(str(a) for a in active[:6]) + (", ..." if len(active) > 6 else "") + ")"
         )
     lines.append(sisn)
+    if _get(status, "loco_roll_hold"):
+        lines.append("LoCo       HOLDING both feet: rolled off the crown (controller.loco_roll_hold_rad)")
     period_s = _get(status, "loop.period_s")
     period = "-" if not isinstance(period_s, int | float) else f"{period_s * 1e3:.1f} ms"
     lines.append(

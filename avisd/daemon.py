@@ -692,6 +692,7 @@ class Daemon:
             "t_s": round(self.clock.now(), 6),
             "om": None,
             "sisn_state": None,
+            "loco_roll_hold": None,
             "fault_causes": dict(self._causes),
             "faults": list(self._faults),
             "interlock": {"refusals": self._refusals, "interventions": dict(self._interventions)},
@@ -724,6 +725,8 @@ class Daemon:
         if trace is not None:
             if "mose.om" in trace.names:
                 out["om"] = round(trace["mose.om"])
+            if "loco.roll_hold" in trace.names:  # LoCo holds both feet, rolled off the crown (core.py)
+                out["loco_roll_hold"] = trace["loco.roll_hold"] > 0.5
             active: list[tuple[int, str]] = []
             for name, value in zip(trace.names, trace.values.tolist(), strict=True):
                 m = _SISN_STATE.match(name)

@@ -230,6 +230,8 @@ class TrialWatch:
     _t_prev_s: float | None = None
     state: str | None = None  # the active SISN state while a transition runs, e.g. "sisn3.s12"
     events: ContactEvents = field(default_factory=ContactEvents)
+    # LoCo's roll hold while it lasts: {"since_s", "roll_rad"} (the filtered roll as it began), else None
+    roll_hold: dict[str, float] | None = None
 
     def __call__(self, rec: TickRecord) -> None:
         self.ticks += 1
@@ -242,6 +244,11 @@ class TrialWatch:
         self._t_prev_s = t_s
         om = None
         self.state = None
+        if rec.trace is not None and "loco.roll_hold" in rec.trace.names:
+            if rec.trace["loco.roll_hold"] < 0.5:
+                self.roll_hold = None
+            elif self.roll_hold is None:
+                self.roll_hold = {"since_s": round(t_s, 3), "roll_rad": round(rec.trace["loco.spn.roll"], 4)}
         if rec.trace is not None and "mose.om" in rec.trace.names:
             om = round(rec.trace["mose.om"])
             k = running_sisn(rec.trace, om)
@@ -398,6 +405,12 @@ async def run_trial(
     outcome, reason = watch.outcome or ("time_limit", stopped)
     if outcome == "fault":
         reason = daemon.status()["reason"]
+    elif outcome in ("stuck", "time_limit") and watch.roll_hold is not None:
+        h = watch.roll_hold
+        reason += (
+            f"; LoCo holds both feet since {h['since_s']:.1f} s, rolled {h['roll_rad']:+.3f} rad off the"
+            " crown (controller.loco_roll_hold_rad)"
+        )
     sim_time_s = float(world.sim_time_s)
     distance_mm = float(world.distance_mm())
     transitions = watch.tracker.finish(sim_time_s)

@@ -224,6 +224,16 @@ class FakeController:
     steps: int = 0
     initial: list[NDArray[np.float64]] = field(default_factory=list)
     raise_at: int | None = None
+    # More trace values from step `from_step` on (before it they read 0), e.g. LoCo's roll hold
+    extra_trace: dict[str, float] = field(default_factory=dict)
+    extra_from_step: int = 1
+
+    def _names(self) -> tuple[str, ...]:
+        names = getattr(self, "_names_cache", None)  # Trace.names: the same object every tick
+        if names is None:
+            names = TRACE_NAMES + tuple(self.extra_trace)
+            object.__setattr__(self, "_names_cache", names)
+        return names
 
     def initial_state(self, joint_rad: NDArray[np.float64]) -> int:
         self.initial.append(np.array(joint_rad))
@@ -238,7 +248,11 @@ class FakeController:
             if self.goal_fn is None
             else self.goal_fn(self.steps, obs.joint_rad)
         )
-        trace = Trace(TRACE_NAMES, np.array([self.om, 0.9, 0.1, 0.9, 0.95]))  # odd n: an output neuron
+        values = [self.om, 0.9, 0.1, 0.9, 0.95]  # odd n: an output neuron
+        if self.extra_trace:
+            on = self.steps >= self.extra_from_step
+            values += [v if on else 0.0 for v in self.extra_trace.values()]
+        trace = Trace(self._names(), np.array(values))
         return state + 1, Command(joint_goal_rad=goal, magnet_on=self.magnets), trace
 
 

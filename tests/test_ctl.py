@@ -130,6 +130,12 @@ def test_status_prints_human_output_and_exits_0(sock_path: str) -> None:
     assert "interventions 6 (clamp.M2 5, rate.M3 1)" in out
 
 
+def test_status_says_when_loco_holds_both_feet_rolled_off_the_crown() -> None:
+    assert not any("HOLDING" in line for line in ctl.render_status(STATUS))
+    lines = ctl.render_status({**STATUS, "loco_roll_hold": True})
+    assert any(line.startswith("LoCo       HOLDING both feet") for line in lines)
+
+
 def test_status_json_prints_the_daemon_dict(sock_path: str) -> None:
     code, out, _ = avisctl("--socket", sock_path, "status", "--json")
     assert code == 0

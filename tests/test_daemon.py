@@ -615,6 +615,23 @@ def test_status_reports_mode_om_sisn_and_feet(make_daemon: MakeDaemon) -> None:
     assert st["feet"]["front"] == {"magnet_on": True, "steel": True, "attached": True}
     assert st["loop"]["ticks"] == 2
     assert set(st) >= {"reason", "faults", "interlock", "magnets", "bus", "joints"}
+    assert st["loco_roll_hold"] is None  # the fake controller's trace has no LoCo roll hold
+
+
+def test_status_reports_loco_s_roll_hold_from_the_trace(make_daemon: MakeDaemon) -> None:
+    d, _, _ = make_daemon(controller=FakeController(extra_trace={"loco.roll_hold": 1.0}, extra_from_step=2))
+
+    async def go(ticks: int) -> dict[str, Any]:
+        await d.run(max_ticks=ticks)
+        return await d.request("status", {})
+
+    async def both() -> tuple[dict[str, Any], dict[str, Any]]:
+        await d.open()
+        await d.request("start", {})
+        return await go(1), await go(1)
+
+    before, after = run(both())
+    assert before["loco_roll_hold"] is False and after["loco_roll_hold"] is True
 
 
 def test_autostart_starts_after_open(make_daemon: MakeDaemon) -> None:

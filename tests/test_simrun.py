@@ -130,6 +130,19 @@ def test_runner_reports_a_failed_outcome() -> None:
     assert not result["trials"][0]["success"]
 
 
+@pytest.mark.parametrize("holds", [True, False])
+def test_a_stuck_trial_says_when_loco_held_both_feet_rolled_off_the_crown(holds: bool) -> None:
+    hold = {"loco.roll_hold": 1.0 if holds else 0.0, "loco.spn.roll": 0.081}
+    ctl = FakeController(offset_rad=0.0, extra_trace=hold, extra_from_step=4)
+    opts = SimOptions(scenario=None, scenario_name="fake", trials=1)
+    result = run(run_trials(sim_config(Config()), opts, controller=ctl, build_hal=fake_builder(0.5, "stuck")))
+    trial = result["trials"][0]
+    assert trial["outcome"] == "stuck"
+    said = "LoCo holds both feet since 0.1 s, rolled +0.081 rad off the crown"
+    assert (said in trial["failure"]) is holds
+    assert trial["failure"].startswith("stuck while crawling: scripted stuck")
+
+
 def test_runner_ends_a_trial_on_fault() -> None:
     opts = SimOptions(scenario=None, scenario_name="fake", trials=1)
     result = run(

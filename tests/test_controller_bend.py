@@ -101,12 +101,13 @@ def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
 
 @pytest.mark.parametrize(
     ("theta_deg", "branch"),
-    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 2), (95.0, 2), (100.0, 2), (102.0, 1), (104.0, 1)],
+    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 3), (95.0, 3), (99.0, 3), (100.5, 2), (102.0, 1), (104.0, 1)],
 )
 def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_bend(
     theta_deg: float, branch: int
 ) -> None:
-    # sisn0.toml DEV 7h: the overhang branch from 101 deg, the leaning wall's from 92.5, else the wall's own.
+    # sisn0.toml DEV 7h, 7l: the overhang branch from 101 deg, the late leaning wall's from 100, the leaning
+    # wall's from 92.5, else the wall's own.
     st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
     assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
 

@@ -10,7 +10,8 @@ bevel is OM 2 and crossed the same way as the wall (DEV 7e), and so is an 85-deg
 lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there is a strict xfail). A
 37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
-leaning wall's branch (DEV 7h), and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is
+leaning wall's branch (DEV 7h), on a 101-degree overhang read at 100 degrees its late leaning wall's (DEV 7l),
+and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is
 SISN4's (sisn4.toml DEV 8): it reads the overhang from M2's load at the rolled seat and runs its overhang
 branch (DEV 8c), then LoCo crawls on under it, and so from 104.5 degrees (a 108-degree draw where the hind
 release used to peel the front foot); tests/test_transitions_plus135.py crosses +135 from a descent.
@@ -221,6 +222,14 @@ def test_sisn0_crosses_the_100_degree_overhang_and_hands_back(plus100: dict[str,
     assert [(t["om"], t["success"]) for t in plus100["transitions"]] == [(2, True)]
     assert plus100["min_attached_feet"] >= 1
     assert plus100["interlock_refusals"] == 0
+
+
+def test_a_101_degree_overhang_read_at_100_is_crossed_by_sisn0s_late_leaning_wall_branch() -> None:
+    # The bend read 100.1 deg as OM 2 started (trial 1), under the overhang branch's 101: the leaning wall's
+    # reach, contracted to 0.235 m, drove the obstacle module into the overhang (sisn0.s8, M2 overload); the
+    # late leaning wall's 0.24 m clears it (DEV 7l).
+    trial = one_trial(bend_variant("exp1-plus135", 101.0), trial=1)
+    _crossed_with_a_foot_always_attached(trial, om=2)
 
 
 def test_a_103_degree_overhang_is_crossed_by_sisn0s_overhang_branch() -> None:

@@ -53,6 +53,7 @@ _COS45 = math.sqrt(0.5)  # IR1 looks 45 deg up (neural.md 4)
 
 FloatArray = NDArray[np.float64]
 STRAIGHT = Terrain()  # no bend known, no offsets (Terrain is frozen, so one instance serves every State)
+_NO_ROLL_DS = (math.inf, math.inf)  # State.roll_ds with no landing since start-up or a hand-back
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ class State:
     roll_hold: bool = False  # LoCo's roll hold is on (latched; settings.loco_roll_hold_rad)
     in_ds: bool = True  # LoCo in a step's double support (both feet hold, the CPG in its window)
     # |filtered roll| at LoCo's last two landings, older first (inf: none since start-up or a hand-back)
-    roll_ds: tuple[float, float] = (math.inf, math.inf)
+    roll_ds: tuple[float, float] = _NO_ROLL_DS
 
     def active_states(self, params: Params) -> tuple[str, ...]:
         """Names of the active SISN states, e.g. ("sisn0.s28: idle: wait for OM 2", ...)."""
@@ -176,7 +177,6 @@ def _sign_db(x: float, db: float) -> float:
 
 _NO_RELIEF = (0.0,) * 6
 _RELIEF_JOINTS = (1, 2, 4)  # the pitch joints (XM540) that close the chain between the two seated feet
-_NO_ROLL_DS = (math.inf, math.inf)
 _HOLD_JOINTS = (0, 3, 5)  # the yaw and roll joints (XM430): they yield only during LoCo's roll hold
 
 

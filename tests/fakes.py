@@ -228,12 +228,10 @@ class FakeController:
     extra_trace: dict[str, float] = field(default_factory=dict)
     extra_from_step: int = 1
 
-    def _names(self) -> tuple[str, ...]:
-        names = getattr(self, "_names_cache", None)  # Trace.names: the same object every tick
-        if names is None:
-            names = TRACE_NAMES + tuple(self.extra_trace)
-            object.__setattr__(self, "_names_cache", names)
-        return names
+    names: tuple[str, ...] = field(init=False, default=TRACE_NAMES)  # Trace.names: one object every tick
+
+    def __post_init__(self) -> None:
+        self.names = TRACE_NAMES + tuple(self.extra_trace)
 
     def initial_state(self, joint_rad: NDArray[np.float64]) -> int:
         self.initial.append(np.array(joint_rad))
@@ -252,7 +250,7 @@ class FakeController:
         if self.extra_trace:
             on = self.steps >= self.extra_from_step
             values += [v if on else 0.0 for v in self.extra_trace.values()]
-        trace = Trace(self._names(), np.array(values))
+        trace = Trace(self.names, np.array(values))
         return state + 1, Command(joint_goal_rad=goal, magnet_on=self.magnets), trace
 
 

@@ -101,15 +101,38 @@ def test_a_wall_stays_sisn0s(theta_deg: float) -> None:
 
 @pytest.mark.parametrize(
     ("theta_deg", "branch"),
-    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 3), (95.0, 3), (99.0, 3), (100.5, 2), (102.0, 1), (104.0, 1)],
+    [(80.0, 0), (85.0, 0), (90.0, 0), (94.0, 4), (95.0, 4), (99.0, 4), (100.5, 3), (102.0, 1), (104.0, 1)],
 )
 def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_bend(
     theta_deg: float, branch: int
 ) -> None:
-    # sisn0.toml DEV 7h, 7l: the overhang branch from 101 deg, the late leaning wall's from 100, the leaning
-    # wall's from 92.5, else the wall's own.
+    # sisn0.toml DEV 7h, 7l, 7m: the overhang branch from 101 deg (its yawed copy, 2, only for a robot
+    # rolled the SPN's way "-"), the late leaning wall's from 100, the leaning wall's from 92.5, else the
+    # wall's own.
     st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
     assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
+
+
+@pytest.mark.parametrize(("roll_rad", "branch"), [(0.0, 1), (0.003, 1), (-0.0015, 1), (-0.003, 2)])
+def test_sisn0_yaws_m0_in_the_lift_under_an_overhang_when_it_arrives_rolled_the_minus_way(
+    roll_rad: float, branch: int
+) -> None:
+    # sisn0.toml DEV 7m: rolled under -0.0021 rad as OM 2 starts, the overhang's keyframes with M0 yawed in
+    # s6, so the front foot lands on the overhang's crown line; M0 cannot yaw the other way (its range ends
+    # at 0), so a robot rolled "+" keeps the plain keyframes.
+    r0, r1 = readings(102.0, 50.0)
+    st_ = c.initial_state(P, np.array(P.joint_home))
+    o = replace(_double_support(P, r0, r1, 32.0), roll_rad=roll_rad)
+    for _ in range(P.settings.mose_persist_ticks + 5):
+        st_, _, _ = c.step(P, st_, o)
+        if st_.om != 1:
+            break
+    assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
+    m0, col = P.aun.layer_start[2] + 0, P.sisn.n_states + P.aun.layer_start[1]
+    col += P.aun.action_names.index("lift_rear_leg")
+    yawed = P.aun.w_in_branch[P.aun.branches[0][1][2], m0, col]
+    plain = P.aun.w_in_branch[P.aun.branches[0][0][2], m0, col]
+    assert yawed < 0.0 < plain  # the plain lift yaws M0 back onto its limit at 0
 
 
 @pytest.mark.parametrize(("roll_rad", "branch"), [(0.0, 0), (-0.003, 0), (0.003, 1)])

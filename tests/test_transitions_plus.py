@@ -11,7 +11,8 @@ lifting the hind foot peeled the front (DEV 7f; that a foot stays attached there
 37-degree bevel is crossed by SISN1's shallow branch, chosen from the seated soles (DEV 7j). On
 a 95- and a 100-degree wall leaning over the robot (built with hal.sim.with_bend, not shipped) SISN0 runs its
 leaning wall's branch (DEV 7h), on a 101-degree overhang read at 100 degrees its late leaning wall's (DEV 7l),
-and on a 103-degree overhang its overhang branch (DEV 7c). exp1-plus135 is
+and on a 103-degree overhang its overhang branch (DEV 7c), with M0 yawed in the lift for a robot that
+arrives rolled (DEV 7m). exp1-plus135 is
 SISN4's (sisn4.toml DEV 8): it reads the overhang from M2's load at the rolled seat and runs its overhang
 branch (DEV 8c), then LoCo crawls on under it, and so from 104.5 degrees (a 108-degree draw where the hind
 release used to peel the front foot); tests/test_transitions_plus135.py crosses +135 from a descent.
@@ -229,6 +230,14 @@ def test_a_101_degree_overhang_read_at_100_is_crossed_by_sisn0s_late_leaning_wal
     # reach, contracted to 0.235 m, drove the obstacle module into the overhang (sisn0.s8, M2 overload); the
     # late leaning wall's 0.24 m clears it (DEV 7l).
     trial = one_trial(bend_variant("exp1-plus135", 101.0), trial=1)
+    _crossed_with_a_foot_always_attached(trial, om=2)
+
+
+def test_a_103_degree_overhang_reached_rolled_is_crossed_with_m0_yawed_in_the_lift() -> None:
+    # Trial 9 arrives rolled -0.0022 rad: the plain overhang keyframes landed its front foot 1.9 mm off the
+    # overhang's crown line, the sole seated rolled with M3 twisted, and the hind release peeled it (s20).
+    # Yawing M0 in the lift lands it on the line (sisn0.toml DEV 7m).
+    trial = one_trial(bend_variant("exp1-plus135", 103.0), trial=9)
     _crossed_with_a_foot_always_attached(trial, om=2)
 
 

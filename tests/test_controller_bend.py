@@ -60,11 +60,11 @@ def _double_support(p: c.Params, ir0_mm: float, ir1_mm: float, ir2_mm: float) ->
     )
 
 
-def _start(theta_deg: float, ir0_mm: float, ir2_mm: float, p: c.Params = P) -> c.State:
-    """Feed MoSe the readings of a theta bevel in double support until an OM starts."""
+def _start(theta_deg: float, ir0_mm: float, ir2_mm: float, p: c.Params = P, roll_rad: float = 0.0) -> c.State:
+    """Feed MoSe the readings of a theta bevel in double support, IMU roll `roll_rad`, until an OM starts."""
     r0, r1 = readings(theta_deg, ir0_mm)
     st_ = c.initial_state(p, np.array(p.joint_home))
-    o = _double_support(p, r0, r1, ir2_mm)
+    o = replace(_double_support(p, r0, r1, ir2_mm), roll_rad=roll_rad)
     for _ in range(p.settings.mose_persist_ticks + 5):
         st_, _, trace = c.step(p, st_, o)
         assert trace["mose.bend_deg"] == pytest.approx(theta_deg, abs=0.5)
@@ -120,13 +120,7 @@ def test_sisn0_yaws_m0_in_the_lift_under_an_overhang_when_it_arrives_rolled_the_
     # sisn0.toml DEV 7m: rolled under -0.0021 rad as OM 2 starts, the overhang's keyframes with M0 yawed in
     # s6, so the front foot lands on the overhang's crown line; M0 cannot yaw the other way (its range ends
     # at 0), so a robot rolled "+" keeps the plain keyframes.
-    r0, r1 = readings(102.0, 50.0)
-    st_ = c.initial_state(P, np.array(P.joint_home))
-    o = replace(_double_support(P, r0, r1, 32.0), roll_rad=roll_rad)
-    for _ in range(P.settings.mose_persist_ticks + 5):
-        st_, _, _ = c.step(P, st_, o)
-        if st_.om != 1:
-            break
+    st_ = _start(102.0, 50.0, ir2_mm=32.0, roll_rad=roll_rad)
     assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
     m0, col = P.aun.layer_start[2] + 0, P.sisn.n_states + P.aun.layer_start[1]
     col += P.aun.action_names.index("lift_rear_leg")
@@ -138,13 +132,7 @@ def test_sisn0_yaws_m0_in_the_lift_under_an_overhang_when_it_arrives_rolled_the_
 @pytest.mark.parametrize(("roll_rad", "branch"), [(0.0, 0), (-0.003, 0), (0.003, 1)])
 def test_sisn4_rolls_to_plus_pi_when_it_arrives_rolled_the_other_way(roll_rad: float, branch: int) -> None:
     # sisn4.toml "The roll's side": a filtered roll above roll_min_rad as OM 2 starts picks the mirrored roll.
-    r0, r1 = readings(135.0, 50.0)
-    st_ = c.initial_state(P, np.array(P.joint_home))
-    o = replace(_double_support(P, r0, r1, 32.0), roll_rad=roll_rad)
-    for _ in range(P.settings.mose_persist_ticks + 5):
-        st_, _, _ = c.step(P, st_, o)
-        if st_.om != 1:
-            break
+    st_ = _start(135.0, 50.0, ir2_mm=32.0, roll_rad=roll_rad)
     assert (st_.om, st_.run, st_.branch) == (2, 4, branch)
     if branch:
         s1, m3 = P.aun.layer_start[1], P.aun.layer_start[2] + 3

@@ -3,9 +3,9 @@
 As a step lands, with the SPN's filtered roll at least loco_roll_hold_rad off the crown and no smaller than at
 the same foot's last landing, LoCo lets neither foot go: the CPG waits in that double support, both magnets
 stay on, MoSe starts no OM, and M0, M3 and M5 yield to their load. Latched until the roll reads under
-loco_roll_resume_rad. Checked in a
-closed loop over the pure controller: each tick's magnet command is the next tick's obs.magnet_on, both feet
-stand on steel, and the frontal IRs see a straight pipe (IR2 on it, IR0 and IR1 nothing).
+loco_roll_resume_rad. Checked in a closed loop over the pure controller: each tick's magnet command is the
+next tick's obs.magnet_on, both feet stand on steel, and the frontal IRs see a straight pipe (IR2 on it, IR0
+and IR1 nothing).
 """
 
 from __future__ import annotations

@@ -562,24 +562,30 @@ def layer_sizes(n_actions: int) -> tuple[int, ...]:
 
 # What a branch's keyframes_of copies from an earlier branch of its SISN: everything but the condition.
 _BRANCH_KEYFRAMES = ("adopt_pose", "hands_back_overhung", "runs_branch_only_states", "W_D", "W_E_rs")
+_BRANCH_TABLES = ("W_D", "W_E_rs")  # a keyframes_of branch may replace rows of these
 
 
 def _keyframes_of(sf: _File, br: dict[str, Any], raw: list[Any], bi: int, at: str) -> dict[str, Any]:
     """The branch `br` with its keyframes and flags taken from the earlier branch its keyframes_of names,
     so that one set of keyframes can be chosen by more than one condition (the conditions of one branch
-    must all hold)."""
+    must all hold). Rows `br` gives in its own W_D / W_E_rs replace that action's row of the named
+    branch's, so a variant states only what it changes; the flags come from the named branch alone."""
     ref = br["keyframes_of"]
     names = [f"branch[{j}]" for j in range(bi)]
     if ref not in names:
         raise sf.err(f"{at}.keyframes_of", f"must name an earlier branch of this SISN {names}, got {ref!r}")
-    own = [k for k in _BRANCH_KEYFRAMES if k in br]
+    own = [k for k in _BRANCH_KEYFRAMES if k in br and k not in _BRANCH_TABLES]
     if own:
         raise sf.err(f"{at}.{own[0]}", f"comes from {ref} (keyframes_of); set it there")
     src = sf.table(raw[names.index(ref)], ref)
     if "keyframes_of" in src:
         raise sf.err(f"{at}.keyframes_of", f"{ref} takes its own keyframes from another branch; name it")
-    copied = {k: src[k] for k in _BRANCH_KEYFRAMES if k in src}
-    return {**copied, **{k: v for k, v in br.items() if k != "keyframes_of"}}
+    merged = {k: src[k] for k in _BRANCH_KEYFRAMES if k in src}
+    for k in _BRANCH_TABLES:
+        if k in br:
+            merged[k] = {**sf.table(src.get(k, {}), f"{ref}.{k}"), **sf.table(br[k], f"{at}.{k}")}
+    rest = {k: v for k, v in br.items() if k != "keyframes_of" and k not in _BRANCH_TABLES}
+    return {**merged, **rest}
 
 
 def _aun(

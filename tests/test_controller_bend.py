@@ -129,6 +129,27 @@ def test_sisn0_yaws_m0_in_the_lift_under_an_overhang_when_it_arrives_rolled_the_
     assert yawed < 0.0 < plain  # the plain lift yaws M0 back onto its limit at 0
 
 
+def test_sisn0s_yawed_lift_states_only_its_own_row_and_takes_the_rest_from_the_overhang_branch() -> None:
+    # sisn0.toml DEV 7m: keyframes_of = "branch[0]" plus its own lift_rear_leg row, which replaces that row
+    # alone; every other weight of the two overhang branches is the same.
+    plain_sel, yawed_sel = P.aun.branches[0][0][2], P.aun.branches[0][1][2]
+    plain, yawed = P.aun.w_in_branch[plain_sel], P.aun.w_in_branch[yawed_sel]
+    col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("lift_rear_leg")
+    m0 = P.aun.layer_start[2] + 0
+    differ = np.argwhere(plain != yawed)
+    assert [tuple(ix) for ix in differ] == [(m0, col)]
+    assert np.array_equal(P.aun.w_rs_branch[plain_sel], P.aun.w_rs_branch[yawed_sel])
+
+
+def test_a_bad_row_of_a_keyframes_of_branch_is_refused_naming_its_key(tmp_path: Path) -> None:
+    text = (Path(c.__file__).parent / "data" / "sisn0.toml").read_text()
+    old = "lift_rear_leg = { M1 = -1.498, M2 = 1.465, M4 = 0.898, M0 = -0.024, M5 = -0.019 }   # s6, M0 to"
+    assert old in text
+    bad = text.replace(old, old.replace("M0 = -0.024", "M9 = -0.024"), 1)
+    with pytest.raises(WeightsError, match=r"branch\[1\]\.W_D\.lift_rear_leg\.M9"):
+        c.load_params(data_dir=weights_copy(tmp_path, "sisn0.toml", bad))
+
+
 @pytest.mark.parametrize(("roll_rad", "branch"), [(0.0, 0), (-0.003, 0), (0.003, 1)])
 def test_sisn4_rolls_to_plus_pi_when_it_arrives_rolled_the_other_way(roll_rad: float, branch: int) -> None:
     # sisn4.toml "The roll's side": a filtered roll above roll_min_rad as OM 2 starts picks the mirrored roll.

@@ -331,7 +331,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
                 break
         conds = params.aun.branches[run]
         branch = 0
-        for i, (mx, bmin, _, at, _, wait_min, roll_min, _) in enumerate(conds):
+        for i, (mx, bmin, _, at, _, wait_min, roll_min, *_) in enumerate(conds):
             sensed = l1 - l0 <= mx and bend >= bmin and state.front_wait >= wait_min
             sensed = sensed and state.roll >= roll_min
             if at < 0 and sensed:  # a seated branch (at >= 0) is chosen below
@@ -597,9 +597,14 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
     # lands), and/or from the servos' present currents and positions (SISN4: the load on M2 at the rolled
     # seat tells an overhang from a vertical pipe, and M3 which way the front link was rolled).
+    # A seated branch may also ask for the SPN's filtered roll as its state starts, and may hold only under
+    # one sensed branch (sisn0.toml DEV 7n: the leaning wall's lift, measured rolled, yaws M0 in the reach).
     if om != 1:
-        for i, (_, _, _, at, bend_max, _, _, when) in enumerate(params.aun.branches[run]):
-            if at >= 0 and s_new[at] > 0.5 and s_prev[at] < 0.5 and _seated_holds(obs, bend_max, when, s, lp):
+        running = branch
+        for i, (_, _, _, at, bend_max, _, _, when, roll_max, under) in enumerate(params.aun.branches[run]):
+            if at < 0 or not (s_new[at] > 0.5 and s_prev[at] < 0.5) or (under and under != running):
+                continue
+            if state.roll <= roll_max and _seated_holds(obs, bend_max, when, s, lp):
                 branch = i + 1
     # ---------------------------------------------------------------- AUN
     sel = run if om >= 2 else N_SISN

@@ -100,6 +100,10 @@ class SISNParams:
     actions: tuple[tuple[int, ...], ...]  # AU0 units driven by each flat state (W_B rows)
 
 
+# One branch's conditions and variant (AUNParams.branches).
+BranchCond = tuple[float, float, int, int, float, int, float, FloatArray, float, int]
+
+
 @dataclass(frozen=True)
 class AUNParams:
     units: AUParams  # every unit, layers concatenated (layer_sizes: 18, 18, 8, 8, 8 in the paper)
@@ -119,20 +123,20 @@ class AUNParams:
     modes: dict[str, AUMode]
     # Optional sensed branches of a SISN (sisnK.toml [branch], or [[branch]] for several): branches[k] lists
     # (ir1_minus_ir0_max_mm, bend_min_deg, variant, at_state, seated_bend_max_deg, front_wait_min_ticks,
-    # roll_min_rad, seated joint bounds (3, 6)) in the file's order; SISN k runs with the W_D / W_E^rs
-    # variant w_in_branch[variant] / w_rs_branch[variant] of the first whose conditions hold on the tick
-    # MoSe enables it (filtered IR1 - IR0 at most the bound, bend-angle neuron at least the minimum, the
-    # front foot's present landing waited at least that many ticks for IND0 steel: State.front_wait, the
-    # SPN's filtered roll at least roll_min_rad), else with its own tables. A seated branch (at_state >= 0,
-    # the flat index of a state neuron; -1 for the others) is not chosen then but on the tick that state
-    # turns on, when the pitch between the soles the measured joints give (loco.fk, deg: the bend two
-    # seated feet span) is at most seated_bend_max_deg (inf: not asked), and each joint's present current
-    # and position lie within the last entry's rows (current_max_a, joint_min_rad, joint_max_rad; +-inf:
-    # not asked); of several seated branches that hold, the last listed runs. A branch may take its
+    # roll_min_rad, seated joint bounds (3, 6), seated_roll_max_rad, under_branch) in the file's order;
+    # SISN k runs with the W_D / W_E^rs variant w_in_branch[variant] / w_rs_branch[variant] of the first
+    # whose conditions hold on the tick MoSe enables it (filtered IR1 - IR0 at most the bound, bend-angle
+    # neuron at least the minimum, the front foot's present landing waited at least that many ticks for
+    # IND0 steel: State.front_wait, the SPN's filtered roll at least roll_min_rad), else with its own
+    # tables. A seated branch (at_state >= 0, the flat index of a state neuron; -1 for the others) is not
+    # chosen then but on the tick that state turns on, when the pitch between the soles the measured joints
+    # give (loco.fk, deg: the bend two seated feet span) is at most seated_bend_max_deg (inf: not asked),
+    # each joint's present current and position lie within the joint bounds' rows (current_max_a,
+    # joint_min_rad, joint_max_rad; +-inf: not asked), the SPN's filtered roll is at most
+    # seated_roll_max_rad (inf: not asked), and, if under_branch (1-based; 0: any) names a sensed branch,
+    # that branch runs; of several seated branches that hold, the last listed runs. A branch may take its
     # keyframes from an earlier one (keyframes_of), so one set can be chosen by either of two conditions.
-    branches: tuple[tuple[tuple[float, float, int, int, float, int, float, FloatArray], ...], ...] = (
-        (),
-    ) * N_SISN
+    branches: tuple[tuple[BranchCond, ...], ...] = ((),) * N_SISN
     # Per SISN and branch: hands_back_overhung (DEV 8c): when MoSe releases the SISN with that branch running,
     # LoCo starts overhung and folded (the branch has put the robot under an overhang; core.py).
     branch_overhung: tuple[tuple[bool, ...], ...] = ((),) * N_SISN
@@ -565,6 +569,18 @@ _BRANCH_KEYFRAMES = ("adopt_pose", "hands_back_overhung", "runs_branch_only_stat
 _BRANCH_TABLES = ("W_D", "W_E_rs")  # a keyframes_of branch may replace rows of these
 
 
+def _under_branch(sf: _File, ref: Any, raw: list[Any], bi: int, at: str) -> int:
+    """The 1-based number of the earlier sensed branch a seated branch's under_branch names: the seated
+    branch holds only while that one runs (sisn0.toml DEV 7n: a yaw for the leaning wall's keyframes)."""
+    names = [f"branch[{j}]" for j in range(bi)]
+    if not isinstance(ref, str) or ref not in names:
+        raise sf.err(f"{at}.under_branch", f"must name an earlier branch of this SISN {names}, got {ref!r}")
+    j = names.index(ref)
+    if "at_state" in sf.table(raw[j], ref):
+        raise sf.err(f"{at}.under_branch", f"{ref} is a seated branch; name a sensed one")
+    return j + 1
+
+
 def _keyframes_of(sf: _File, br: dict[str, Any], raw: list[Any], bi: int, at: str) -> dict[str, Any]:
     """The branch `br` with its keyframes and flags taken from the earlier branch its keyframes_of names,
     so that one set of keyframes can be chosen by more than one condition (the conditions of one branch
@@ -686,7 +702,7 @@ def _aun(
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks,
     # roll min rad, seated joint bounds: rows current max A, position min rad, position max rad)
-    branch_cond: list[list[tuple[float, float, int, float, int, float, FloatArray]]] = [
+    branch_cond: list[list[tuple[float, float, int, float, int, float, FloatArray, float, int]]] = [
         [] for _ in range(N_SISN)
     ]
     branch_where: list[list[str]] = [[] for _ in range(N_SISN)]  # "branch" or "branch[i]", for messages
@@ -723,22 +739,28 @@ def _aun(
             if "keyframes_of" in br:
                 br = _keyframes_of(sf, br, raw_br if listed else [], bi, at)
             sensed_keys = ("ir1_minus_ir0_max_mm", "bend_min_deg", "front_wait_min_ticks", "roll_min_rad")
-            seated_keys = ("seated_bend_max_deg", "current_max_a", "joint_min_rad", "joint_max_rad")
-            keys = ("doc", *sensed_keys, "at_state", *seated_keys)
+            seated_keys = (
+                "seated_bend_max_deg",
+                "current_max_a",
+                "joint_min_rad",
+                "joint_max_rad",
+                "seated_roll_max_rad",
+            )
+            keys = ("doc", *sensed_keys, "at_state", *seated_keys, "under_branch")
             sf.no_extra(
                 br,
                 (*keys, *_BRANCH_KEYFRAMES, "keyframes_of"),
                 at,
             )
             sensed = any(k in br for k in sensed_keys)
-            seated = "at_state" in br or any(k in br for k in seated_keys)
+            seated = "at_state" in br or "under_branch" in br or any(k in br for k in seated_keys)
             if sensed == seated:
                 raise sf.err(
                     at,
                     "needs its condition, one kind: ir1_minus_ir0_max_mm, bend_min_deg,"
                     " front_wait_min_ticks and/or roll_min_rad (chosen when MoSe enables the SISN), or"
-                    " at_state with seated_bend_max_deg, current_max_a, joint_min_rad and/or joint_max_rad"
-                    " (when that state starts)",
+                    " at_state with seated_bend_max_deg, current_max_a, joint_min_rad, joint_max_rad and/or"
+                    " seated_roll_max_rad (when that state starts)",
                 )
             key = f"{at}.ir1_minus_ir0_max_mm"
             mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
@@ -756,7 +778,7 @@ def _aun(
                     raise sf.err(
                         at,
                         "a seated branch needs at_state and one of seated_bend_max_deg, current_max_a,"
-                        " joint_min_rad, joint_max_rad",
+                        " joint_min_rad, joint_max_rad, seated_roll_max_rad",
                     )
                 st = br["at_state"]
                 found = _state_index(sisn, kk, st) if isinstance(st, str) else None
@@ -778,7 +800,12 @@ def _aun(
                                 f"{at}.{name}.{jn}", f"unknown joint (expected one of {list(JOINTS)})"
                             )
                         when[row, JOINTS.index(jn)] = sf.num(v, f"{at}.{name}.{jn}", lo, hi)
-            branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min, when))
+            roll_max, under = math.inf, 0
+            if "seated_roll_max_rad" in br:
+                roll_max = sf.num(br["seated_roll_max_rad"], f"{at}.seated_roll_max_rad", -0.5, 0.5)
+            if "under_branch" in br:
+                under = _under_branch(sf, br["under_branch"], raw_br if listed else [], bi, at)
+            branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min, when, roll_max, under))
             branch_overhung[kk].append(sf.flag(br, "hands_back_overhung", at))
             branch_runs[kk].append(sf.flag(br, "runs_branch_only_states", at))
             ad = sisn.adopt.copy()
@@ -883,8 +910,8 @@ def _aun(
         modes=modes,
         branches=tuple(
             tuple(
-                (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait, roll_min, when)
-                for (mx, bmin, at_idx, smax, wait, roll_min, when), sel in zip(
+                (mx, bmin, sel - N_SISN_SEL, at_idx, smax, wait, roll_min, when, roll_max, under)
+                for (mx, bmin, at_idx, smax, wait, roll_min, when, roll_max, under), sel in zip(
                     branch_cond[k], branch_sel[k], strict=True
                 )
             )

@@ -13,6 +13,7 @@ built so that the previous state's output neuron has charged and no reflex still
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -120,3 +121,87 @@ def test_a_bad_seated_branch_is_refused_naming_its_key(
     assert old in text
     with pytest.raises(WeightsError, match=match):
         c.load_params(data_dir=weights_copy(tmp_path, "sisn2.toml", text.replace(old, new, 1)))
+
+
+# SISN0's yaw for a robot measured rolled as the leaning wall's reach starts (sisn0.toml DEV 7n, session 26):
+# seated branches at s8 under the (late) leaning wall's sensed branch, chosen by the SPN's filtered roll.
+def _sisn0_branch(doc_start: str) -> int:
+    """The 1-based number of SISN0's branch whose doc starts so (its sensed branches by their keyframes)."""
+    data = tomllib.loads((Path(c.__file__).parent / "data" / "sisn0.toml").read_text())
+    (i,) = [k for k, br in enumerate(data["branch"]) if br["doc"].startswith(doc_start)]
+    return i + 1
+
+
+def _into_s8(branch: int, roll_rad: float) -> c.State:
+    """One tick from SISN0's s6 (the lift) with its output neuron charged, running `branch`, the SPN's
+    filtered roll `roll_rad`: s8 (the reach) turns on."""
+    st_ = c.initial_state(P, np.array(P.joint_home))
+    k = _idx(P, "sisn0.s6")
+    on = np.zeros_like(st_.sisn_s)
+    on[k] = 1.0
+    st_ = replace(st_, om=2, run=0, branch=branch, roll=roll_rad, sisn_s=on, sisn_o=on.copy())
+    nxt, _, trace = c.step(P, replace(st_, au=np.zeros_like(st_.au)), _seat_obs(P, -1.5, 1.46, 0.9))
+    assert nxt.sisn_s[_idx(P, "sisn0.s8")] == 1.0 and (nxt.om, nxt.run) == (2, 0)
+    assert trace["mose.branch"] == nxt.branch
+    return nxt
+
+
+LEAN = _sisn0_branch("leaning wall:")
+LATE = _sisn0_branch("late leaning wall:")
+
+
+@pytest.mark.parametrize(
+    ("under", "roll_rad", "bin_"),
+    [
+        (LEAN, 0.0, 0),
+        (LEAN, 0.004, 0),  # rolled "+": M0 cannot yaw that way
+        (LEAN, -0.0015, 0),
+        (LEAN, -0.0025, 1),
+        (LEAN, -0.004, 2),
+        (LEAN, -0.006, 3),
+        (LATE, -0.0025, 1),
+        (LATE, -0.006, 3),
+    ],
+)
+def test_sisn0s_leaning_wall_yaws_m0_in_the_reach_by_the_roll_measured_as_s8_starts(
+    under: int, roll_rad: float, bin_: int
+) -> None:
+    assert _into_s8(under, roll_rad).branch == under + bin_
+
+
+@pytest.mark.parametrize("other", [0, 1, 2])  # the wall's own keyframes, the overhang's, the yawed overhang's
+def test_sisn0s_reach_yaw_holds_only_under_a_leaning_wall_branch(other: int) -> None:
+    assert _into_s8(other, -0.006).branch == other
+
+
+def test_sisn0s_reach_yaw_grows_with_the_roll_and_changes_m0_alone() -> None:
+    col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("max_stretching")
+    m0 = P.aun.layer_start[2] + 0
+    plain = P.aun.w_in_branch[P.aun.branches[0][LEAN - 1][2]]
+    yaws = []
+    for b in (LEAN + 1, LEAN + 2, LEAN + 3):
+        w = P.aun.w_in_branch[P.aun.branches[0][b - 1][2]]
+        n = P.aun.units.n  # a unit's au+ row, then its au- row n later
+        assert [tuple(ix) for ix in np.argwhere(w != plain)] == [(m0, col), (m0 + n, col)]
+        yaws.append(float(w[m0, col]))
+    assert yaws == sorted(yaws, reverse=True) and yaws[0] < 0.0
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ('under_branch = "branch[6]"', 'under_branch = "branch[12]"', r"under_branch: must name an earlier"),
+        ('under_branch = "branch[6]"', 'under_branch = "branch[3]"', r"branch\[3\] is a seated branch"),
+        ("seated_roll_max_rad = -0.002\n", "seated_roll_max_rad = -0.9\n", r"\.seated_roll_max_rad"),
+        ('at_state = "s8"\nunder_branch', "under_branch", r"a seated branch needs at_state and one of"),
+    ],
+)
+def test_a_bad_roll_seated_branch_is_refused_naming_its_key(
+    tmp_path: Path, old: str, new: str, match: str
+) -> None:
+    text = (Path(c.__file__).parent / "data" / "sisn0.toml").read_text()
+    i = text.index('doc = "leaning wall, rolled')  # the first yaw bin under the leaning wall
+    assert old in text[i:]
+    bad = text[:i] + text[i:].replace(old, new, 1)
+    with pytest.raises(WeightsError, match=match):
+        c.load_params(data_dir=weights_copy(tmp_path, "sisn0.toml", bad))

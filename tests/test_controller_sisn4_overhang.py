@@ -39,7 +39,7 @@ def _overhang_branches() -> dict[str, list[int]]:
     """1-based branch numbers of SISN4's seated branches, by the side of M3 they ask for (the one chosen by
     M2's load first, then the one chosen by the seat's M2)."""
     out: dict[str, list[int]] = {"+pi": [], "-pi": []}
-    for i, (_, _, _, at, _, _, _, when) in enumerate(P.aun.branches[4]):
+    for i, (_, _, _, at, _, _, _, when, *_) in enumerate(P.aun.branches[4]):
         if at >= 0:
             out["+pi" if when[1][3] > -math.inf else "-pi"].append(i + 1)
     return out

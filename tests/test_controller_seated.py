@@ -169,9 +169,29 @@ def test_sisn0s_leaning_wall_yaws_m0_in_the_reach_by_the_roll_measured_as_s8_sta
     assert _into_s8(under, roll_rad).branch == under + bin_
 
 
-@pytest.mark.parametrize("other", [0, 1, 2])  # the wall's own keyframes, the overhang's, the yawed overhang's
-def test_sisn0s_reach_yaw_holds_only_under_a_leaning_wall_branch(other: int) -> None:
+@pytest.mark.parametrize(
+    "other", [0, 2]
+)  # the wall's own keyframes, the overhang's already yawed in the lift
+def test_sisn0s_reach_yaw_holds_only_under_a_leaning_wall_or_the_plain_overhang_branch(other: int) -> None:
     assert _into_s8(other, -0.006).branch == other
+
+
+OVERHANG = _sisn0_branch("overhang:")
+
+
+@pytest.mark.parametrize(
+    ("roll_rad", "yawed"), [(0.0, False), (-0.002, False), (-0.003, True), (0.004, False)]
+)
+def test_sisn0s_plain_overhang_yaws_m0_in_the_reach_when_measured_rolled_as_s8_starts(
+    roll_rad: float, yawed: bool
+) -> None:
+    # DEV 7n under the overhang: read -0.0021 or more as OM 2 started (so no yawed lift, DEV 7m), but
+    # -0.0025 or less as the reach starts.
+    b = _into_s8(OVERHANG, roll_rad).branch
+    assert (b != OVERHANG) == yawed
+    if yawed:
+        col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("max_stretching")
+        assert P.aun.w_in_branch[P.aun.branches[0][b - 1][2]][P.aun.layer_start[2] + 0, col] < 0.0
 
 
 def test_sisn0s_reach_yaw_grows_with_the_roll_and_changes_m0_alone() -> None:

@@ -569,13 +569,18 @@ _BRANCH_KEYFRAMES = ("adopt_pose", "hands_back_overhung", "runs_branch_only_stat
 _BRANCH_TABLES = ("W_D", "W_E_rs")  # a keyframes_of branch may replace rows of these
 
 
+def _earlier_branch(sf: _File, ref: Any, bi: int, key: str) -> int:
+    """The index j of the earlier branch ("branch[j]", j < bi) that the value `ref` of `key` names."""
+    names = [f"branch[{j}]" for j in range(bi)]
+    if not isinstance(ref, str) or ref not in names:
+        raise sf.err(key, f"must name an earlier branch of this SISN {names}, got {ref!r}")
+    return names.index(ref)
+
+
 def _under_branch(sf: _File, ref: Any, raw: list[Any], bi: int, at: str) -> int:
     """The 1-based number of the earlier sensed branch a seated branch's under_branch names: the seated
     branch holds only while that one runs (sisn0.toml DEV 7n: a yaw for the leaning wall's keyframes)."""
-    names = [f"branch[{j}]" for j in range(bi)]
-    if not isinstance(ref, str) or ref not in names:
-        raise sf.err(f"{at}.under_branch", f"must name an earlier branch of this SISN {names}, got {ref!r}")
-    j = names.index(ref)
+    j = _earlier_branch(sf, ref, bi, f"{at}.under_branch")
     if "at_state" in sf.table(raw[j], ref):
         raise sf.err(f"{at}.under_branch", f"{ref} is a seated branch; name a sensed one")
     return j + 1
@@ -587,13 +592,11 @@ def _keyframes_of(sf: _File, br: dict[str, Any], raw: list[Any], bi: int, at: st
     must all hold). Rows `br` gives in its own W_D / W_E_rs replace that action's row of the named
     branch's, so a variant states only what it changes; the flags come from the named branch alone."""
     ref = br["keyframes_of"]
-    names = [f"branch[{j}]" for j in range(bi)]
-    if ref not in names:
-        raise sf.err(f"{at}.keyframes_of", f"must name an earlier branch of this SISN {names}, got {ref!r}")
+    j = _earlier_branch(sf, ref, bi, f"{at}.keyframes_of")
     own = [k for k in _BRANCH_KEYFRAMES if k in br and k not in _BRANCH_TABLES]
     if own:
         raise sf.err(f"{at}.{own[0]}", f"comes from {ref} (keyframes_of); set it there")
-    src = sf.table(raw[names.index(ref)], ref)
+    src = sf.table(raw[j], ref)
     if "keyframes_of" in src:
         raise sf.err(f"{at}.keyframes_of", f"{ref} takes its own keyframes from another branch; name it")
     merged = {k: src[k] for k in _BRANCH_KEYFRAMES if k in src}
@@ -701,7 +704,8 @@ def _aun(
     _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks,
-    # roll min rad, seated joint bounds: rows current max A, position min rad, position max rad)
+    # roll min rad, seated joint bounds: rows current max A, position min rad, position max rad, seated roll
+    # max rad, under_branch: 1-based sensed branch or 0)
     branch_cond: list[list[tuple[float, float, int, float, int, float, FloatArray, float, int]]] = [
         [] for _ in range(N_SISN)
     ]

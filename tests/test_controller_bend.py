@@ -108,7 +108,7 @@ def test_sisn0_runs_the_wall_the_leaning_wall_or_the_overhang_keyframes_by_the_b
 ) -> None:
     # sisn0.toml DEV 7h, 7l, 7m: the overhang branch from 101 deg (its yawed copy, 2, only for a robot
     # rolled the SPN's way "-"), the late leaning wall's from 100, the leaning wall's from 92.5, else the
-    # wall's own. (Branches 4-6 and 8-10 are seated, DEV 7n: chosen as s8 starts, not here.)
+    # wall's own. (Branches 4-6, 8-10 and 11 are seated, DEV 7n: chosen as s8 starts, not here.)
     st_ = _start(theta_deg, 50.0, ir2_mm=32.0)
     assert (st_.om, st_.run, st_.branch) == (2, 0, branch)
 

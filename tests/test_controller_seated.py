@@ -1,8 +1,10 @@
-"""Seated branches (issue 5): keyframes chosen from the bend the two seated soles span, from the joints.
+"""Seated branches (issue 5): keyframes chosen as a state starts, from the soles, the joints or the roll.
 
 SISN2 (session 12): steep drops get their own front tuck, chosen when s18 starts (sisn2.toml's header).
 SISN1 (session 13): shallow bevels press from the measured pose and fold slower in the hind swing, chosen
 when s12 starts, as the front foot has landed (sisn1.toml DEV 7j).
+SISN0 (session 26): under the leaning walls' and the plain overhang's keyframes, a robot measured rolled as
+s8 (the reach) starts yaws M0 in it, chosen by the SPN's filtered roll (sisn0.toml DEV 7n).
 
 The poses are the seats the MuJoCo world gave (present M1, M2, M4 as the state started, seed 0). SISN2, at
 s18: -45 and a -45 elbow span about -47 deg, -80 -82.5, -90 -92 (controller.loco.fk). SISN1, at s12: +37
@@ -22,7 +24,7 @@ import pytest
 
 import controller as c
 from controller.loco import fk
-from controller.params import WeightsError
+from controller.params import FloatArray, WeightsError
 from tests.fakes import weights_copy
 
 P = c.load_params()
@@ -169,9 +171,8 @@ def test_sisn0s_leaning_wall_yaws_m0_in_the_reach_by_the_roll_measured_as_s8_sta
     assert _into_s8(under, roll_rad).branch == under + bin_
 
 
-@pytest.mark.parametrize(
-    "other", [0, 2]
-)  # the wall's own keyframes, the overhang's already yawed in the lift
+# The wall's own keyframes (0), and the overhang's already yawed in the lift (2, DEV 7m).
+@pytest.mark.parametrize("other", [0, 2])
 def test_sisn0s_reach_yaw_holds_only_under_a_leaning_wall_or_the_plain_overhang_branch(other: int) -> None:
     assert _into_s8(other, -0.006).branch == other
 
@@ -190,20 +191,25 @@ def test_sisn0s_plain_overhang_yaws_m0_in_the_reach_when_measured_rolled_as_s8_s
     b = _into_s8(OVERHANG, roll_rad).branch
     assert (b != OVERHANG) == yawed
     if yawed:
-        col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("max_stretching")
-        assert P.aun.w_in_branch[P.aun.branches[0][b - 1][2]][P.aun.layer_start[2] + 0, col] < 0.0
+        assert _reach_m0_weight(b)[0] < 0.0
+
+
+def _reach_m0_weight(branch: int) -> tuple[float, FloatArray]:
+    """SISN0 `branch`'s M0 target in the reach (max_stretching; 0: no connection), and all its W_D weights."""
+    col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("max_stretching")
+    w = P.aun.w_in_branch[P.aun.branches[0][branch - 1][2]]
+    return float(w[P.aun.layer_start[2] + 0, col]), w
 
 
 def test_sisn0s_reach_yaw_grows_with_the_roll_and_changes_m0_alone() -> None:
     col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("max_stretching")
-    m0 = P.aun.layer_start[2] + 0
-    plain = P.aun.w_in_branch[P.aun.branches[0][LEAN - 1][2]]
+    m0, n = P.aun.layer_start[2] + 0, P.aun.units.n  # a unit's au+ row, then its au- row n later
+    plain = _reach_m0_weight(LEAN)[1]
     yaws = []
     for b in (LEAN + 1, LEAN + 2, LEAN + 3):
-        w = P.aun.w_in_branch[P.aun.branches[0][b - 1][2]]
-        n = P.aun.units.n  # a unit's au+ row, then its au- row n later
+        yaw, w = _reach_m0_weight(b)
         assert [tuple(ix) for ix in np.argwhere(w != plain)] == [(m0, col), (m0 + n, col)]
-        yaws.append(float(w[m0, col]))
+        yaws.append(yaw)
     assert yaws == sorted(yaws, reverse=True) and yaws[0] < 0.0
 
 

@@ -599,18 +599,21 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # seat tells an overhang from a vertical pipe, and M3 which way the front link was rolled).
     # A seated branch may also ask for the SPN's filtered roll as its state starts, and may hold only under
     # one sensed branch (sisn0.toml DEV 7n: the leaning wall's lift, measured rolled, yaws M0 in the reach).
+    # A seated branch may also ask for a roll of at least seated_roll_min_rad (DEV 7o: the "+" bins).
     if om != 1:
         running = branch
-        for i, (_, _, _, at, bend_max, _, _, when, roll_max, under) in enumerate(params.aun.branches[run]):
+        for i, cond in enumerate(params.aun.branches[run]):
+            _, _, _, at, bend_max, _, roll_min, when, roll_max, under = cond
             if at < 0 or not (s_new[at] > 0.5 and s_prev[at] < 0.5) or (under and under != running):
                 continue
-            if state.roll <= roll_max and _seated_holds(obs, bend_max, when, s, lp):
+            if roll_min <= state.roll <= roll_max and _seated_holds(obs, bend_max, when, s, lp):
                 branch = i + 1
     # ---------------------------------------------------------------- AUN
     sel = run if om >= 2 else N_SISN
     # The running SISN's sensed branch (its W_D / W_E^rs variant and adopt flags), if any.
     variant = ap.branches[sel][branch - 1][2] if branch else -1
     adopt = ap.adopt_branch[variant] if branch else sp.adopt
+    jmin, jmax = params.joint_min, ap.joint_max_branch[variant] if branch else params.joint_max
     if entering:  # AU3 integrators start from the last motor command (neural.md 6.8)
         au_prev = au_prev.copy()
         au_prev[0, ap.au3_motor] = state.mn
@@ -623,7 +626,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         # allows, so no servo keeps pushing against the pipe up to stall (Overload).
         au_prev = au_prev.copy()
         au_prev[0, ap.au3_motor] = np.minimum(
-            np.maximum(np.asarray(obs.joint_rad, dtype=np.float64), params.joint_min), params.joint_max
+            np.maximum(np.asarray(obs.joint_rad, dtype=np.float64), jmin), jmax
         )
     if om != 1 and both_hold and obs.current_a is not None and s.sisn_comply_rate_rad > 0.0:
         # DEV 8b (sisnK.toml comply): a state's complying joints yield to their present current while both
@@ -656,7 +659,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # Anti-windup: an integration unit's range is its joint's range (the MN clips there anyway), so a target
     # outside the limits cannot wind AU3 up while the reflex keeps pushing.
     m3s = ap.au3_motor
-    au_new[0, m3s] = np.minimum(np.maximum(au_new[0, m3s], params.joint_min), params.joint_max)
+    au_new[0, m3s] = np.minimum(np.maximum(au_new[0, m3s], jmin), jmax)
 
     # ---------------------------------------------------------------- MN
     if om == 1:
@@ -671,7 +674,7 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
         g4 = au_new[:, ap.au4]
         q = g4[0, :6] - g4[1, :6]
         f_req, h_req = bool(g4[0, 6] > 0.5), bool(g4[0, 7] > 0.5)
-    q = np.minimum(np.maximum(q, params.joint_min), params.joint_max)
+    q = np.minimum(np.maximum(q, jmin), jmax)
     if not f_req and not h_req:
         f_req, h_req = f0, h0
     em = (f_req or not hind_holds, h_req or not front_holds)

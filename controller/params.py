@@ -123,7 +123,8 @@ class AUNParams:
     modes: dict[str, AUMode]
     # Optional sensed branches of a SISN (sisnK.toml [branch], or [[branch]] for several): branches[k] lists
     # (ir1_minus_ir0_max_mm, bend_min_deg, variant, at_state, seated_bend_max_deg, front_wait_min_ticks,
-    # roll_min_rad, seated joint bounds (3, 6), seated_roll_max_rad, under_branch) in the file's order;
+    # roll_min_rad (a seated branch's seated_roll_min_rad), seated joint bounds (3, 6), seated_roll_max_rad,
+    # under_branch) in the file's order;
     # SISN k runs with the W_D / W_E^rs variant w_in_branch[variant] / w_rs_branch[variant] of the first
     # whose conditions hold on the tick MoSe enables it (filtered IR1 - IR0 at most the bound, bend-angle
     # neuron at least the minimum, the front foot's present landing waited at least that many ticks for
@@ -132,10 +133,11 @@ class AUNParams:
     # chosen then but on the tick that state turns on, when the pitch between the soles the measured joints
     # give (loco.fk, deg: the bend two seated feet span) is at most seated_bend_max_deg (inf: not asked),
     # each joint's present current and position lie within the joint bounds' rows (current_max_a,
-    # joint_min_rad, joint_max_rad; +-inf: not asked), the SPN's filtered roll is at most
-    # seated_roll_max_rad (inf: not asked), and, if under_branch (1-based; 0: any) names a sensed branch,
-    # that branch runs; of several seated branches that hold, the last listed runs. A branch may take its
-    # keyframes from an earlier one (keyframes_of), so one set can be chosen by either of two conditions.
+    # joint_min_rad, joint_max_rad; +-inf: not asked), the SPN's filtered roll is within
+    # [seated_roll_min_rad, seated_roll_max_rad] (-+inf: not asked), and, if under_branch (1-based; 0: any)
+    # names a sensed branch, that branch runs; of several seated branches that hold, the last listed runs.
+    # A branch may take its keyframes from an earlier one (keyframes_of), so one set can be chosen by either
+    # of two conditions.
     branches: tuple[tuple[BranchCond, ...], ...] = ((),) * N_SISN
     # Per SISN and branch: hands_back_overhung (DEV 8c): when MoSe releases the SISN with that branch running,
     # LoCo starts overhung and folded (the branch has put the robot under an overhang; core.py).
@@ -147,6 +149,9 @@ class AUNParams:
     adopt_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     w_in_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     w_rs_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6, PAPER_ACTIONS)))
+    # Per branch variant: the joints' upper limits while it runs (joints.toml's, but where the branch's
+    # opens_joint_max_rad opens one: sisn0.toml DEV 7o, M0 yawed past 0 in the leaning wall's reach).
+    joint_max_branch: FloatArray = field(default_factory=lambda: np.zeros((0, 6)))
     # Per SISN (sel, as w_in): added to the units' bias while it runs (sisnK.toml reflex_modes: an
     # exteroceptive unit's band ae in that SISN); zeros for LoCo and where no SISN names one.
     reflex_bias: FloatArray = field(default_factory=lambda: np.zeros((N_SISN_SEL, 0)))
@@ -565,8 +570,15 @@ def layer_sizes(n_actions: int) -> tuple[int, ...]:
 
 
 # What a branch's keyframes_of copies from an earlier branch of its SISN: everything but the condition.
-_BRANCH_KEYFRAMES = ("adopt_pose", "hands_back_overhung", "runs_branch_only_states", "W_D", "W_E_rs")
-_BRANCH_TABLES = ("W_D", "W_E_rs")  # a keyframes_of branch may replace rows of these
+_BRANCH_KEYFRAMES = (
+    "adopt_pose",
+    "hands_back_overhung",
+    "runs_branch_only_states",
+    "opens_joint_max_rad",
+    "W_D",
+    "W_E_rs",
+)
+_BRANCH_TABLES = ("W_D", "W_E_rs", "opens_joint_max_rad")  # a keyframes_of branch may replace rows of these
 
 
 def _earlier_branch(sf: _File, ref: Any, bi: int, key: str) -> int:
@@ -575,6 +587,20 @@ def _earlier_branch(sf: _File, ref: Any, bi: int, key: str) -> int:
     if not isinstance(ref, str) or ref not in names:
         raise sf.err(key, f"must name an earlier branch of this SISN {names}, got {ref!r}")
     return names.index(ref)
+
+
+def _opens_max(sf: _File, br: dict[str, Any], at: str, jmax: FloatArray) -> FloatArray:
+    """The joints' upper limits while branch `br` runs: joints.toml's, opened where its opens_joint_max_rad
+    names a joint (never closed: a value below the published limit is refused). The servo's own limit
+    (hal's joints) must allow it; the interlock clips there."""
+    out = jmax.copy()
+    key = f"{at}.opens_joint_max_rad"
+    for jn, v in sf.table(br.get("opens_joint_max_rad", {}), key).items():
+        if jn not in JOINTS:
+            raise sf.err(f"{key}.{jn}", f"unknown joint (expected one of {list(JOINTS)})")
+        j = JOINTS.index(jn)
+        out[j] = sf.num(v, f"{key}.{jn}", float(jmax[j]), 3.14)
+    return out
 
 
 def _under_branch(sf: _File, ref: Any, raw: list[Any], bi: int, at: str) -> int:
@@ -701,7 +727,9 @@ def _aun(
     eff_wd: list[dict[tuple[str, str], _Target]] = []
     # Variants: one per SISN (sel = k), then one per sensed [branch] (sel = N_SISN_SEL, ...), whose W_D /
     # W_E_rs override that SISN's own tables on top (issue 5: SISN0's overhang keyframes).
-    _Tables = tuple[int, int, _File, dict[tuple[str, str], _Target], dict[Any, Any], dict[Any, Any]]
+    # ... and the variant's joint upper limits (joints.toml's, or as its branch's opens_joint_max_rad sets)
+    _Wd = dict[tuple[str, str], _Target]
+    _Tables = tuple[int, int, _File, _Wd, dict[Any, Any], dict[Any, Any], FloatArray]
     variants: list[_Tables] = []
     # (ir1 - ir0 max mm, bend min deg, at_state flat index or -1, seated bend max deg, front wait min ticks,
     # roll min rad, seated joint bounds: rows current max A, position min rad, position max rad, seated roll
@@ -732,7 +760,7 @@ def _aun(
             reflex_bias[kk, u] = alt.beta - own.beta
         own_wd = _wd_table(sf, sf.table(sf.data.get("W_D", {}), "W_D"), "W_D", actions, adaptive, True)
         own_rs = _rs_table(sf, sf.table(sf.data.get("W_E_rs", {}), "W_E_rs"), "W_E_rs", actions)
-        variants.append((kk, kk, sf, {**shared_wd, **own_wd}, {**shared_rs, **own_rs}, own_rs))
+        variants.append((kk, kk, sf, {**shared_wd, **own_wd}, {**shared_rs, **own_rs}, own_rs, jmax))
         raw_br = sf.data.get("branch")
         if raw_br is None:
             continue
@@ -749,6 +777,7 @@ def _aun(
                 "joint_min_rad",
                 "joint_max_rad",
                 "seated_roll_max_rad",
+                "seated_roll_min_rad",
             )
             keys = ("doc", *sensed_keys, "at_state", *seated_keys, "under_branch")
             sf.no_extra(
@@ -764,7 +793,7 @@ def _aun(
                     "needs its condition, one kind: ir1_minus_ir0_max_mm, bend_min_deg,"
                     " front_wait_min_ticks and/or roll_min_rad (chosen when MoSe enables the SISN), or"
                     " at_state with seated_bend_max_deg, current_max_a, joint_min_rad, joint_max_rad and/or"
-                    " seated_roll_max_rad (when that state starts)",
+                    " seated_roll_max_rad / seated_roll_min_rad (when that state starts)",
                 )
             key = f"{at}.ir1_minus_ir0_max_mm"
             mx = sf.num(br.get("ir1_minus_ir0_max_mm", 400.0), key, -400.0, 400.0)
@@ -782,7 +811,7 @@ def _aun(
                     raise sf.err(
                         at,
                         "a seated branch needs at_state and one of seated_bend_max_deg, current_max_a,"
-                        " joint_min_rad, joint_max_rad, seated_roll_max_rad",
+                        " joint_min_rad, joint_max_rad, seated_roll_max_rad, seated_roll_min_rad",
                     )
                 st = br["at_state"]
                 found = _state_index(sisn, kk, st) if isinstance(st, str) else None
@@ -807,6 +836,8 @@ def _aun(
             roll_max, under = math.inf, 0
             if "seated_roll_max_rad" in br:
                 roll_max = sf.num(br["seated_roll_max_rad"], f"{at}.seated_roll_max_rad", -0.5, 0.5)
+            if "seated_roll_min_rad" in br:  # a seated branch has no sensed roll_min_rad: the field is free
+                roll_min = sf.num(br["seated_roll_min_rad"], f"{at}.seated_roll_min_rad", -0.5, 0.5)
             if "under_branch" in br:
                 under = _under_branch(sf, br["under_branch"], raw_br if listed else [], bi, at)
             branch_cond[kk].append((mx, bmin, at_idx, smax, int(wait_min), roll_min, when, roll_max, under))
@@ -827,18 +858,20 @@ def _aun(
             b_wd = _wd_table(sf, b_tbl, f"{at}.W_D", actions, adaptive, True)
             b_rs = _rs_table(sf, sf.table(br.get("W_E_rs", {}), f"{at}.W_E_rs"), f"{at}.W_E_rs", actions)
             wd_b, rs_b = {**shared_wd, **own_wd, **b_wd}, {**shared_rs, **own_rs, **b_rs}
-            variants.append((-1, kk, sf, wd_b, rs_b, {**own_rs, **b_rs}))
+            variants.append((-1, kk, sf, wd_b, rs_b, {**own_rs, **b_rs}, _opens_max(sf, br, at, jmax)))
     n_sel = N_SISN_SEL + sum(1 for v in variants if v[0] < 0)
     w_in = np.concatenate((w_in, np.repeat(base[None], n_sel - N_SISN_SEL, axis=0)))
     w_rs = np.zeros((n_sel, 6, na))
     drives: list[dict[int, list[str]]] = [{} for _ in range(n_sel)]  # per variant: action -> joints it drives
     extra = N_SISN_SEL
     branch_sel: list[list[int]] = [[] for _ in range(N_SISN)]  # per SISN: each branch variant's sel, in order
-    for sel_k, owner_k, sf, wd, rs, own_rs in variants:
+    joint_max_branch: list[FloatArray] = []  # per branch variant, in variant order
+    for sel_k, owner_k, sf, wd, rs, own_rs, jmax_v in variants:
         sel = sel_k
         if sel < 0:
             sel, extra = extra, extra + 1
             branch_sel[owner_k].append(sel)
+            joint_max_branch.append(jmax_v)
         eff_wd.append(wd)
         for (a, unit), tgt in wd.items():
             j = actions.index(a)
@@ -855,7 +888,7 @@ def _aun(
             # limit: the AU3 integrator is clipped to the limit (anti-windup), so the reflex then settles the
             # joint AT the limit; a target on the limit would stop it ae short of it (issue 5, sisn0.toml).
             ae = max(0.0, -float(reflex[k].beta))
-            lo, hi = round(float(jmin[k]) - ae, 9), round(float(jmax[k]) + ae, 9)
+            lo, hi = round(float(jmin[k]) - ae, 9), round(float(jmax_v[k]) + ae, 9)
             for x in tgt.value:
                 tgt.file.num(x, tgt.key, lo, hi)
             w_in[sel, s2 + k, pos0 + s1 + j] = tgt.value[0]
@@ -926,6 +959,7 @@ def _aun(
         adopt_branch=np.array(adopt_branch).reshape(len(adopt_branch), len(sisn.adopt)),
         w_in_branch=w_in_branch,
         w_rs_branch=w_rs_branch,
+        joint_max_branch=np.array(joint_max_branch).reshape(len(joint_max_branch), 6),
         reflex_bias=reflex_bias,
     )
 

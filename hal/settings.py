@@ -64,9 +64,12 @@ class JointSettings:
 
 MODEL_NUMBERS: dict[str, int] = {"XM540-W270": 1120, "XM430-W350": 1020}
 
-# Published home and limits (neural.md section 2.3, S5.2 footnote); M1, M2, M4 are XM540-W270.
+# Published home and limits (neural.md section 2.3, S5.2 footnote); M1, M2, M4 are XM540-W270. M0's upper
+# limit is +0.03 rad, past the published 0 (the extreme of the W_D targets, not a stated stop; the XM430 turns
+# a whole revolution in position mode): SISN0's "+" reach bins yaw it there (controller sisn0.toml DEV 7o).
+# The controller's own clamp keeps the published 0 everywhere else (controller/data/joints.toml).
 DEFAULT_JOINTS: dict[str, JointSettings] = {
-    "M0": JointSettings(id=1, model="XM430-W350", min_rad=-3.14, max_rad=0.0, home_rad=0.0),
+    "M0": JointSettings(id=1, model="XM430-W350", min_rad=-3.14, max_rad=0.03, home_rad=0.0),
     "M1": JointSettings(id=2, model="XM540-W270", min_rad=-1.4, max_rad=0.8, home_rad=-0.9),
     "M2": JointSettings(id=3, model="XM540-W270", min_rad=0.0, max_rad=2.25, home_rad=1.54),
     "M3": JointSettings(id=4, model="XM430-W350", min_rad=-3.14, max_rad=3.14, home_rad=0.0),

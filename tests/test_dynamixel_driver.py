@@ -208,9 +208,10 @@ def test_write_goals_sets_goal_ticks_in_the_joint_frame(bus, emulator):
 
 
 def test_write_goals_clamps_to_the_joint_limits(bus, emulator):
-    bus.write_goals(np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0]))  # M0 max is 0.0
+    m0 = DEFAULT_JOINTS["M0"]
+    bus.write_goals(np.array([m0.max_rad + 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]))
     emulator.wait_idle()
-    assert emulator.servo(1).get(ct.GOAL_POSITION) == ct.joint_to_tick(0.0, DEFAULT_JOINTS["M0"])
+    assert emulator.servo(1).get(ct.GOAL_POSITION) == ct.joint_to_tick(m0.max_rad, m0)
     assert bus.stats().counters["goal_clamped"] >= 1
 
 

@@ -24,7 +24,7 @@ import pytest
 
 import controller as c
 from controller.loco import fk
-from controller.params import FloatArray, WeightsError
+from controller.params import JOINTS, FloatArray, WeightsError
 from tests.fakes import weights_copy
 
 P = c.load_params()
@@ -156,7 +156,7 @@ LATE = _sisn0_branch("late leaning wall:")
     ("under", "roll_rad", "bin_"),
     [
         (LEAN, 0.0, 0),
-        (LEAN, 0.004, 0),  # rolled "+": M0 cannot yaw that way
+        (LEAN, 0.0015, 0),
         (LEAN, -0.0015, 0),
         (LEAN, -0.0025, 1),
         (LEAN, -0.004, 2),
@@ -181,17 +181,17 @@ OVERHANG = _sisn0_branch("overhang:")
 
 
 @pytest.mark.parametrize(
-    ("roll_rad", "yawed"), [(0.0, False), (-0.002, False), (-0.003, True), (0.004, False)]
+    ("roll_rad", "yawed"), [(0.0, False), (-0.002, False), (-0.003, True), (0.002, False), (0.003, True)]
 )
 def test_sisn0s_plain_overhang_yaws_m0_in_the_reach_when_measured_rolled_as_s8_starts(
     roll_rad: float, yawed: bool
 ) -> None:
     # DEV 7n under the overhang: read -0.0021 or more as OM 2 started (so no yawed lift, DEV 7m), but
-    # -0.0025 or less as the reach starts.
+    # -0.0025 or less as the reach starts; DEV 7o: +0.0025 or more.
     b = _into_s8(OVERHANG, roll_rad).branch
     assert (b != OVERHANG) == yawed
-    if yawed:
-        assert _reach_m0_weight(b)[0] < 0.0
+    if yawed:  # M0 yaws the roll's way (DEV 7o: past 0 for a roll "+")
+        assert math.copysign(1.0, _reach_m0_weight(b)[0]) == math.copysign(1.0, roll_rad)
 
 
 def _reach_m0_weight(branch: int) -> tuple[float, FloatArray]:
@@ -211,6 +211,93 @@ def test_sisn0s_reach_yaw_grows_with_the_roll_and_changes_m0_alone() -> None:
         assert [tuple(ix) for ix in np.argwhere(w != plain)] == [(m0, col), (m0 + n, col)]
         yaws.append(yaw)
     assert yaws == sorted(yaws, reverse=True) and yaws[0] < 0.0
+
+
+# DEV 7o (session 27): the "+" side. Bins for a roll of at least +0.002 / +0.0035 / +0.005 yaw M0 past 0, the
+# only branches that open its upper limit (joints.toml's published 0) while they run.
+PLUS = {
+    u: _sisn0_branch(f"{w}, rolled >= +0.002")
+    for u, w in ((LEAN, "leaning wall"), (LATE, "late leaning wall"))
+}
+
+
+@pytest.mark.parametrize(
+    ("under", "roll_rad", "bin_"),
+    [
+        (LEAN, 0.0015, -1),
+        (LEAN, 0.0025, 0),
+        (LEAN, 0.004, 1),
+        (LEAN, 0.006, 2),
+        (LATE, 0.0025, 0),
+        (LATE, 0.006, 2),
+    ],
+)
+def test_sisn0s_leaning_wall_yaws_m0_past_zero_for_a_robot_rolled_plus_as_s8_starts(
+    under: int, roll_rad: float, bin_: int
+) -> None:
+    assert _into_s8(under, roll_rad).branch == (under if bin_ < 0 else PLUS[under] + bin_)
+
+
+def test_sisn0s_plus_reach_yaw_grows_with_the_roll_and_changes_m0_alone() -> None:
+    m0, n = P.aun.layer_start[2] + 0, P.aun.units.n
+    col = P.sisn.n_states + P.aun.layer_start[1] + P.aun.action_names.index("max_stretching")
+    plain = _reach_m0_weight(LEAN)[1]
+    yaws = []
+    for b in range(PLUS[LEAN], PLUS[LEAN] + 3):
+        yaw, w = _reach_m0_weight(b)
+        assert [tuple(ix) for ix in np.argwhere(w != plain)] == [(m0, col), (m0 + n, col)]
+        yaws.append(yaw)
+    assert yaws == sorted(yaws) and yaws[0] > 0.0
+
+
+def _reach_m0_goals(p: c.Params, roll_rad: float, ticks: int = 12) -> list[float]:
+    """M0's goal over the first ticks of the leaning wall's reach, entered with that filtered roll."""
+    st_ = _into_s8(LEAN, roll_rad)  # chosen with the shipped params; `p` runs the ticks after
+    obs = _seat_obs(p, -1.5, 1.46, 0.9)
+    goals = []
+    for _ in range(ticks):
+        st_, cmd, _ = c.step(p, st_, obs)
+        goals.append(float(cmd.joint_goal_rad[0]))
+    return goals
+
+
+def test_only_the_plus_bins_command_m0_past_its_published_limit() -> None:
+    jmax = P.aun.joint_max_branch
+    opened = sorted(
+        {i + 1 for i, row in enumerate(jmax[: len(P.aun.branches[0])]) if (row != P.joint_max).any()}
+    )
+    bins = range(PLUS[LEAN], PLUS[LEAN] + 3), range(PLUS[LATE], PLUS[LATE] + 3)
+    assert opened == sorted([*bins[0], *bins[1], _sisn0_branch("overhang, rolled >= +")])
+    assert all(row[0] == 0.03 and (row[1:] == P.joint_max[1:]).all() for row in jmax[[b - 1 for b in opened]])
+    assert (jmax[len(P.aun.branches[0]) :] == P.joint_max).all()  # no other SISN opens a joint
+    assert 0.004 < max(_reach_m0_goals(P, 0.0025)) <= 0.03
+    # The same ticks with the branch's limit closed to the published one: M0 stops at 0.
+    closed = replace(P, aun=replace(P.aun, joint_max_branch=np.broadcast_to(P.joint_max, jmax.shape).copy()))
+    assert max(_reach_m0_goals(closed, 0.0025)) == 0.0
+
+
+def test_the_servos_allow_every_limit_a_branch_opens() -> None:
+    from hal.settings import DEFAULT_JOINTS
+
+    servo_max = np.array([DEFAULT_JOINTS[j].max_rad for j in JOINTS])
+    assert (P.aun.joint_max_branch <= servo_max).all()
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (
+            "opens_joint_max_rad = { M0 = 0.03 }",
+            "opens_joint_max_rad = { M0 = -0.1 }",
+            r"opens_joint_max_rad\.M0",
+        ),
+        ("opens_joint_max_rad = { M0 = 0.03 }", "opens_joint_max_rad = { M9 = 0.03 }", r"M9: unknown joint"),
+    ],
+)
+def test_a_bad_opened_limit_is_refused_naming_its_key(tmp_path: Path, old: str, new: str, match: str) -> None:
+    text = (Path(c.__file__).parent / "data" / "sisn0.toml").read_text()
+    with pytest.raises(WeightsError, match=match):
+        c.load_params(data_dir=weights_copy(tmp_path, "sisn0.toml", text.replace(old, new, 1)))
 
 
 @pytest.mark.parametrize(

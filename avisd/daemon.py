@@ -105,6 +105,12 @@ class IAMNCController:
     def step(self, state: Any, obs: Obs) -> tuple[Any, Command, Trace]:
         return self._ctl.step(self._params, state, obs)
 
+    @property
+    def joint_max_rad(self) -> NDArray[np.float64]:
+        """The highest goal per joint the controller may command: its clamp, or a branch's opened one."""
+        p = self._params
+        return np.asarray(np.max(np.vstack([p.joint_max, p.aun.joint_max_branch]), axis=0), dtype=np.float64)
+
 
 def _bool_pair(values: Iterable[Any]) -> tuple[bool, bool]:
     a, b = values
@@ -158,6 +164,7 @@ class Daemon:
             config.interlock.max_step_rad,
             config.interlock.require_steel,
         )
+        self._warn_narrow_limits()  # an injected controller; the IAMNC is checked when a start loads it
         self._sup = SupervisorState()
         self._stop_event = asyncio.Event()
         self._opened = False
@@ -360,7 +367,24 @@ class Daemon:
                 return f"controller not available: {type(exc).__name__}: {exc}"
             if self._freeze_gc and self._opened:
                 gc.freeze()  # the params live as long as the process (module header)
+            self._warn_narrow_limits()
         return ""
+
+    def _warn_narrow_limits(self) -> None:
+        """Say once, naming the key, where a servo limit is tighter than what the controller may command
+        (SISN0's "+" reach bins open M0 to +0.03 rad): the interlock clamps those goals at the servo limit."""
+        wants = getattr(self._controller, "joint_max_rad", None)
+        if wants is None:
+            return
+        for name, want, have in zip(JOINT_NAMES, wants, self._limits.max_rad, strict=True):
+            if want > have + 1e-9:
+                self._log.warning(
+                    "joint_limit_below_controller",
+                    key=f"joints.{name}.max_rad",
+                    max_rad=float(have),
+                    controller_max_rad=round(float(want), 4),
+                    note="goals past the servo limit are clamped there",
+                )
 
     def _context(self) -> Context:
         return Context(

@@ -727,3 +727,21 @@ def test_inline_bus_runs_the_same_ticks_on_the_loop_thread(make_daemon: MakeDaem
     run(go())
     assert threads == {threading.main_thread().name}
     assert ctl.steps == 3 and fake.servos.names().count("write_goals") == 3
+
+
+@pytest.mark.parametrize(("m0_max_rad", "warned"), [(0.03, False), (0.0, True)])
+def test_a_servo_limit_below_what_the_iamnc_may_command_is_named_once(
+    make_daemon: MakeDaemon, config: Config, m0_max_rad: float, warned: bool
+) -> None:
+    # SISN0's "+" reach bins open M0 to +0.03 rad (sisn0.toml DEV 7o); a [joints.M0] max_rad under it is
+    # clamped by the interlock, so the daemon says so, naming the key, when a start loads the controller.
+    from avisd.daemon import IAMNCController
+
+    joints = dict(config.joints)
+    joints["M0"] = dataclasses.replace(joints["M0"], max_rad=m0_max_rad)
+    with capture_logs() as logs:
+        make_daemon(
+            config=dataclasses.replace(config, joints=joints), controller=IAMNCController(config.controller)
+        )
+    hits = [e for e in logs if e["event"] == "joint_limit_below_controller"]
+    assert [e["key"] for e in hits] == (["joints.M0.max_rad"] if warned else [])

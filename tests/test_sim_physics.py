@@ -82,7 +82,8 @@ def test_reboot_clears_overload_and_re_adopts_the_joint() -> None:
 def test_goals_are_clamped_to_the_joint_limits() -> None:
     world = SimWorld(parse_scenario(LEVEL, "level.toml"), SimSettings(), place=False)
     world.set_goals(np.array([1.0, -2.0, 3.0, 0.0, 1.0, -1.0]))
-    assert world.goal_rad.tolist() == pytest.approx([0.0, -1.4, 2.25, 0.0, 0.8, 0.0])
+    # hal's limits: the published ones, but M0 to +0.03 rad (SISN0's "+" reach bins, sisn0.toml DEV 7o)
+    assert world.goal_rad.tolist() == pytest.approx([0.03, -1.4, 2.25, 0.0, 0.8, 0.0])
 
 
 def test_the_setpoint_moves_no_faster_than_the_profile_velocity() -> None:

@@ -597,9 +597,9 @@ def step(params: Params, state: State, obs: Obs) -> tuple[State, Command, Trace]
     # drop, where the hind foot has just seated on the new pipe; SISN1's shallow bevel, as the front foot
     # lands), and/or from the servos' present currents and positions (SISN4: the load on M2 at the rolled
     # seat tells an overhang from a vertical pipe, and M3 which way the front link was rolled).
-    # A seated branch may also ask for the SPN's filtered roll as its state starts, and may hold only under
-    # one sensed branch (sisn0.toml DEV 7n: the leaning wall's lift, measured rolled, yaws M0 in the reach).
-    # A seated branch may also ask for a roll of at least seated_roll_min_rad (DEV 7o: the "+" bins).
+    # A seated branch may also ask for the SPN's filtered roll as its state starts to lie within
+    # [seated_roll_min_rad, seated_roll_max_rad], and may hold only under one sensed branch (sisn0.toml DEV 7n
+    # and 7o: the leaning wall's lift, measured rolled either way, yaws M0 in the reach).
     if om != 1:
         running = branch
         for i, cond in enumerate(params.aun.branches[run]):
